@@ -1,0 +1,346 @@
+// SPDX-License-Identifier: BSD-3-Clause
+// vmpp — incremental 3-DOF least-squares plane fitter with exact first-order covariance
+// (VoxelMap++ eq. 4–8, DESIGN §4), O(1) per point, no stored points, exactly mergeable.
+#pragma once
+
+#include <algorithm>
+#include <cmath>
+#include <cstdint>
+#include <limits>
+#include <optional>
+#include <stdexcept>
+#include <string>
+
+#include <Eigen/Core>
+#include <Eigen/Eigenvalues>
+#include <Eigen/LU>
+
+#include "vmpp/core/plane.hpp"
+#include "vmpp/core/types.hpp"
+
+namespace vmpp {
+
+/// Settings of PlaneAccumulator::fit.
+template <typename Scalar>
+struct PlaneFitSettings {
+  /// Fewest points that give a fit (at least 3, which is also the minimum accepted).
+  std::size_t min_points = 3;
+  /// Planarity: the fit is flagged `planar` when the smallest eigenvalue of the point covariance
+  /// (scatter/N, m²) is at most this. 0.0025 m² (5 cm RMS thickness) suits 0.5 m voxels: a uniformly
+  /// filled 0.5 m cube gives ~0.021; peers use 0.01 for 3 m voxels.
+  Scalar planarity_max_min_eigenvalue_m2 = Scalar(0.0025);
+  /// Degeneracy: the set is treated as collinear/coincident when λ_mid ≤ ratio·λ_max (and when the
+  /// projected 2x2 normal matrix is as close to singular). Default 1000·ε of the scalar type.
+  Scalar degenerate_eigenvalue_ratio = Scalar(1000) * std::numeric_limits<Scalar>::epsilon();
+  /// Remove the errors-in-variables bias of the w-on-(u, v) regression: noise in u and v attenuates
+  /// the slopes by ~σ²/var(u) (at 45° with 2 cm noise on a 0.5 m patch the slope bias is about one
+  /// standard deviation, and the eq. 8 covariance is then inconsistent: NEES ≈ 3.8 instead of 3).
+  /// The expected noise scatter (1 − 1/N)·Σᵢ Σ_pᵢ, which the accumulator already holds, is
+  /// subtracted from the scatter before solving (corrected least squares). eq. 8 keeps its form with
+  /// the corrected normal matrix. Applied only while the noise removes at most 3/4 of the
+  /// determinant of the (u, v) scatter (noise ≪ spread); otherwise the plain fit is returned and
+  /// PlaneFit::noise_compensated is false. false gives the paper's plain least squares.
+  bool compensate_noise_bias = true;
+
+  /// Throws std::invalid_argument naming the offending field.
+  void validate() const {
+    if (min_points < 3)
+      throw std::invalid_argument("vmpp::PlaneFitSettings::min_points must be >= 3, got " +
+                                  std::to_string(min_points));
+    if (!std::isfinite(planarity_max_min_eigenvalue_m2) || planarity_max_min_eigenvalue_m2 <= Scalar(0))
+      throw std::invalid_argument("vmpp::PlaneFitSettings::planarity_max_min_eigenvalue_m2 must be finite and > 0");
+    if (!std::isfinite(degenerate_eigenvalue_ratio) || degenerate_eigenvalue_ratio <= Scalar(0) ||
+        degenerate_eigenvalue_ratio >= Scalar(1))
+      throw std::invalid_argument("vmpp::PlaneFitSettings::degenerate_eigenvalue_ratio must be in (0, 1)");
+  }
+};
+
+/// Result of a plane fit.
+template <typename Scalar>
+struct PlaneFit {
+  /// The least-squares plane anchored at the centroid of the points (δ ≈ 0), with the covariance of
+  /// eq. 8 propagated from every point's covariance.
+  Plane<Scalar> plane;
+  /// Eigenvalues of the point covariance scatter/N, ascending, m².
+  Vec3<Scalar> eigenvalues = Vec3<Scalar>::Zero();
+  /// Unit eigenvector of the smallest eigenvalue (the total-least-squares normal).
+  Vec3<Scalar> pca_normal = Vec3<Scalar>::UnitZ();
+  /// A = Σ qᵢqᵢᵀ at the plane anchor, (u, v, 1) order (eq. 6); needed for ∂n/∂pᵢ.
+  Mat3<Scalar> normal_matrix = Mat3<Scalar>::Identity();
+  std::uint64_t num_points = 0;
+  /// λ_min ≤ settings.planarity_max_min_eigenvalue_m2.
+  bool planar = false;
+  /// Whether the errors-in-variables compensation was applied (PlaneFitSettings::compensate_noise_bias).
+  bool noise_compensated = false;
+};
+
+/// Incremental least-squares plane fitter (add → fit), the estimator of every voxel and father.
+///
+/// Holds the centred moments (count, mean, scatter) of the points — which serve any main axis, the
+/// PCA planarity test and exact merging (Chan's parallel formula) — plus the 60 moments
+/// Σᵢ Σ_pᵢ[j,k]·p̃ᵢp̃ᵢᵀ (p̃ = (x, y, z, 1) relative to the accumulator anchor) that make the
+/// covariance of eq. 8 an exact function of sums: O(1) work per added point, no stored points.
+///
+/// Coordinates are kept relative to an anchor (given, or the first accepted point), so points 10 km
+/// from the origin lose no precision. Not thread-safe for concurrent writes; const members may be
+/// called concurrently.
+template <typename Scalar>
+class PlaneAccumulator {
+ public:
+  using Vector3 = Vec3<Scalar>;
+  using Matrix3 = Mat3<Scalar>;
+  using Matrix4 = Mat4<Scalar>;
+  using MomentMatrix = Eigen::Matrix<Scalar, 10, 6>;
+
+  /// Empty; the anchor becomes the first accepted point.
+  PlaneAccumulator() = default;
+  /// Empty, anchored at `anchor` (e.g. a voxel centre).
+  explicit PlaneAccumulator(const Vector3& anchor) : anchor_(anchor), anchored_(anchor.allFinite()) {}
+
+  /// Adds a world point with its world covariance (m²; the upper triangle is read). Returns false,
+  /// leaving the accumulator unchanged, when the point or covariance is not finite, the covariance
+  /// has a negative variance or a correlation beyond ±1, or a magnitude is beyond
+  /// detail::maxMagnitude relative to the anchor.
+  bool add(const Vector3& p_world, const Matrix3& cov_world) {
+    if (!p_world.allFinite() || !cov_world.allFinite()) return false;
+    const Vector3 anchor = anchored_ ? anchor_ : p_world;
+    const Vector3 r = p_world - anchor;
+    const Scalar lim = detail::maxMagnitude<Scalar>();
+    if (!(r.cwiseAbs().maxCoeff() <= lim) || !(cov_world.cwiseAbs().maxCoeff() <= lim)) return false;
+    const Scalar c00 = cov_world(0, 0), c01 = cov_world(0, 1), c02 = cov_world(0, 2);
+    const Scalar c11 = cov_world(1, 1), c12 = cov_world(1, 2), c22 = cov_world(2, 2);
+    if (c00 < Scalar(0) || c11 < Scalar(0) || c22 < Scalar(0)) return false;
+    constexpr Scalar kCorrSlack = Scalar(1.001);
+    if (c01 * c01 > kCorrSlack * c00 * c11 || c02 * c02 > kCorrSlack * c00 * c22 ||
+        c12 * c12 > kCorrSlack * c11 * c22)
+      return false;
+
+    if (!anchored_) {
+      anchor_ = anchor;
+      anchored_ = true;
+    }
+    ++count_;
+    const Scalar n = static_cast<Scalar>(count_);
+    // Welford update of mean and scatter (relative to the anchor).
+    const Vector3 d = r - mean_;
+    mean_ += d / n;
+    scatter_.noalias() += ((n - Scalar(1)) / n) * (d * d.transpose());
+    // Eq. 8 moments: C += m(p̃)·s(Σ)ᵀ.
+    Eigen::Matrix<Scalar, 10, 1> m;
+    m << r.x() * r.x(), r.x() * r.y(), r.x() * r.z(), r.y() * r.y(), r.y() * r.z(), r.z() * r.z(), r.x(), r.y(),
+        r.z(), Scalar(1);
+    Eigen::Matrix<Scalar, 6, 1> s;
+    s << c00, c01, c02, c11, c12, c22;
+    cov_moments_.noalias() += m * s.transpose();
+    return true;
+  }
+
+  /// Adds every point of `other` exactly (Chan's parallel formula for mean and scatter, an exact
+  /// anchor shift of the eq. 8 moments): the result equals accumulating the union.
+  /// Returns false, leaving this unchanged, if the anchors are too far apart to combine.
+  bool merge(const PlaneAccumulator& other) {
+    if (other.count_ == 0) return true;
+    if (!anchored_) {
+      *this = other;
+      return true;
+    }
+    const Vector3 delta = other.anchor_ - anchor_;  // other-relative → this-relative: r + delta
+    if (!(delta.cwiseAbs().maxCoeff() <= detail::maxMagnitude<Scalar>())) return false;
+    const Scalar na = static_cast<Scalar>(count_);
+    const Scalar nb = static_cast<Scalar>(other.count_);
+    const Scalar nt = na + nb;
+    const Vector3 dmu = (other.mean_ + delta) - mean_;
+    mean_ += dmu * (nb / nt);
+    scatter_ += other.scatter_ + (na * nb / nt) * (dmu * dmu.transpose());
+    cov_moments_.noalias() += shiftMatrix(delta) * other.cov_moments_;
+    count_ += other.count_;
+    return true;
+  }
+
+  void clear() {
+    *this = PlaneAccumulator();
+  }
+
+  std::uint64_t size() const noexcept { return count_; }
+  bool empty() const noexcept { return count_ == 0; }
+  /// Anchor of the internal coordinates (world metres); meaningful once a point was added.
+  const Vector3& anchor() const noexcept { return anchor_; }
+  /// Centroid of the points, world metres.
+  Vector3 mean() const { return anchor_ + mean_; }
+  /// Σ (pᵢ − mean)(pᵢ − mean)ᵀ, m².
+  const Matrix3& scatter() const noexcept { return scatter_; }
+  /// Point covariance scatter/N (m²), zero when empty.
+  Matrix3 pointCovariance() const {
+    return count_ ? Matrix3(scatter_ / static_cast<Scalar>(count_)) : Matrix3::Zero();
+  }
+  /// The raw eq. 8 moments (rows: xx xy xz yy yz zz x y z 1 of p̃ relative to anchor(); columns:
+  /// Σxx Σxy Σxz Σyy Σyz Σzz). Exposed for serialisation and tests.
+  const MomentMatrix& covarianceMoments() const noexcept { return cov_moments_; }
+
+  /// Least-squares plane for the main axis of the PCA normal (or `main_axis` when given), at the
+  /// centroid, with the covariance of eq. 8. Empty for fewer than max(3, min_points) points,
+  /// coincident or collinear points, or a non-finite result.
+  std::optional<PlaneFit<Scalar>> fit(const PlaneFitSettings<Scalar>& settings = {},
+                                      std::optional<Axis> main_axis = std::nullopt) const {
+    if (count_ < std::max<std::uint64_t>(3, settings.min_points)) return std::nullopt;
+    const Scalar n_pts = static_cast<Scalar>(count_);
+    const Matrix3 C = scatter_ / n_pts;
+    Eigen::SelfAdjointEigenSolver<Matrix3> es;
+    es.computeDirect(C);
+    const Vector3 ev = es.eigenvalues();
+    const Scalar ratio = settings.degenerate_eigenvalue_ratio;
+    if (!ev.allFinite() || !(ev(2) > Scalar(0)) || !(ev(1) > ratio * ev(2))) return std::nullopt;
+
+    PlaneFit<Scalar> out;
+    out.eigenvalues = ev.cwiseMax(Scalar(0));
+    out.pca_normal = es.eigenvectors().col(0);
+    out.num_points = count_;
+    out.planar = ev(0) <= settings.planarity_max_min_eigenvalue_m2;
+
+    const Axis k = main_axis ? *main_axis : dominantAxis(out.pca_normal);
+    const auto idx = uvwIndices(k);
+    const int iu = idx[0], iv = idx[1], iw = idx[2];
+    const Scalar det_plain = scatter_(iu, iu) * scatter_(iv, iv) - scatter_(iu, iv) * scatter_(iu, iv);
+    if (!(det_plain > ratio * scatter_(iu, iu) * scatter_(iv, iv))) return std::nullopt;
+    // Scatter used by the regression: plain, or minus the expected noise scatter (1 − 1/N)·Σᵢ Σ_pᵢ
+    // (row "1" of the eq. 8 moments holds Σᵢ Σ_pᵢ).
+    Matrix3 S = scatter_;
+    if (settings.compensate_noise_bias) {
+      const Eigen::Matrix<Scalar, 6, 1> sum_cov = cov_moments_.row(sym(3, 3)).transpose();
+      Matrix3 noise;
+      noise << sum_cov(0), sum_cov(1), sum_cov(2), sum_cov(1), sum_cov(3), sum_cov(4), sum_cov(2), sum_cov(4),
+          sum_cov(5);
+      const Matrix3 Sc = scatter_ - (Scalar(1) - Scalar(1) / n_pts) * noise;
+      const Scalar det_c = Sc(iu, iu) * Sc(iv, iv) - Sc(iu, iv) * Sc(iu, iv);
+      if (Sc(iu, iu) > Scalar(0) && Sc(iv, iv) > Scalar(0) && det_c >= Scalar(0.25) * det_plain) {
+        S = Sc;
+        out.noise_compensated = true;
+      }
+    }
+    const Scalar suu = S(iu, iu), suv = S(iu, iv), svv = S(iv, iv);
+    const Scalar suw = S(iu, iw), svw = S(iv, iw);
+    const Scalar det = suu * svv - suv * suv;
+    // Eq. 6–7 at the centroid m: A = diag([Suu Suv; Suv Svv], N), e = −(Suw, Svw, 0).
+    const Scalar a = -(svv * suw - suv * svw) / det;
+    const Scalar b = -(suu * svw - suv * suw) / det;
+
+    // Anchor c: the centroid rounded to Scalar; e_c = m − c is what rounding left (≈ 0).
+    const Vector3 c = anchor_ + mean_;
+    const Vector3 mu_c = c - anchor_;       // c relative to the accumulator anchor
+    const Vector3 m_minus_c = mean_ - mu_c;  // exact small remainder
+    Vector3 omega;                           // Ω in xyz
+    omega(iu) = a;
+    omega(iv) = b;
+    omega(iw) = Scalar(1);
+    const Scalar delta = -omega.dot(m_minus_c);  // plane through m: Ωᵀ(p − c) + Ωᵀ(c − m) = 0
+
+    // A = Σ qqᵀ at c = [S_uv + N eeᵀ, N e; N eᵀ, N] with e = (m − c)_uv (the cross terms vanish).
+    const Scalar eu = m_minus_c(iu), evv = m_minus_c(iv);
+    Matrix3 A;
+    A << suu + n_pts * eu * eu, suv + n_pts * eu * evv, n_pts * eu, suv + n_pts * eu * evv, svv + n_pts * evv * evv,
+        n_pts * evv, n_pts * eu, n_pts * evv, n_pts;
+
+    // Eq. 8: Σ_n = A⁻¹ K A⁻¹, K = Σᵢ Bᵢ Σ_pᵢ Bᵢᵀ, Bᵢ = rᵢE + qᵢΩᵀ, written with the moments:
+    //   rᵢ = ρᵀp̃ᵢ, qᵢ = Q p̃ᵢ (p̃ relative to the accumulator anchor).
+    Vec4<Scalar> rho;
+    rho.template head<3>() = omega;
+    rho(3) = delta - omega.dot(mu_c);
+    Eigen::Matrix<Scalar, 3, 4> Q = Eigen::Matrix<Scalar, 3, 4>::Zero();
+    Q(0, iu) = Scalar(1);
+    Q(0, 3) = -mu_c(iu);
+    Q(1, iv) = Scalar(1);
+    Q(1, 3) = -mu_c(iv);
+    Q(2, 3) = Scalar(1);
+
+    // V = Σ_jk Ω_j Ω_k W_jk  (term qqᵀ·ΩᵀΣΩ).
+    Eigen::Matrix<Scalar, 6, 1> w_nn;
+    w_nn << omega.x() * omega.x(), Scalar(2) * omega.x() * omega.y(), Scalar(2) * omega.x() * omega.z(),
+        omega.y() * omega.y(), Scalar(2) * omega.y() * omega.z(), omega.z() * omega.z();
+    const Matrix4 V = unpack(cov_moments_ * w_nn);
+    Matrix3 K = Q * V * Q.transpose();
+
+    // Quadratic-form weights of ρ over the ten monomials (ρᵀ W ρ = wqᵀ·column).
+    Eigen::Matrix<Scalar, 10, 1> wq;
+    for (int i = 0; i < 4; ++i)
+      for (int j = i; j < 4; ++j) wq(sym(i, j)) = (i == j ? Scalar(1) : Scalar(2)) * rho(i) * rho(j);
+
+    const int uv[2] = {iu, iv};
+    for (int r = 0; r < 2; ++r) {
+      // Cross term: row r of Σᵢ rᵢ (EΣΩ) qᵢᵀ = (Q U_r ρ)ᵀ, U_r = Σ_k Ω_k W_{uv[r] k}.
+      Eigen::Matrix<Scalar, 6, 1> t = Eigen::Matrix<Scalar, 6, 1>::Zero();
+      for (int kk = 0; kk < 3; ++kk) t(sym(uv[r], kk)) += omega(kk);
+      const Vector3 cross = Q * (unpack(cov_moments_ * t) * rho);
+      K.row(r) += cross.transpose();
+      K.col(r) += cross;
+      // Term Σᵢ rᵢ² EΣE.
+      for (int s2 = 0; s2 < 2; ++s2) K(r, s2) += wq.dot(cov_moments_.col(sym(uv[r], uv[s2])));
+    }
+    const Matrix3 Ainv = A.inverse();
+    Matrix3 cov = Ainv * K * Ainv;
+    cov = Scalar(0.5) * (cov + cov.transpose());
+    if (!cov.allFinite() || !std::isfinite(a) || !std::isfinite(b) || !std::isfinite(delta)) return std::nullopt;
+
+    out.plane = Plane<Scalar>(k, c, Vector3(a, b, delta), cov);
+    out.normal_matrix = A;
+    return out;
+  }
+
+ private:
+  /// Index of monomial p̃_i p̃_j (i, j in 0..3, 3 = the constant) in the 10-vector, and of
+  /// covariance entry (j, k) in the 6-vector (the same table restricted to 0..2).
+  static constexpr int sym(int i, int j) {
+    constexpr int table[4][4] = {{0, 1, 2, 6}, {1, 3, 4, 7}, {2, 4, 5, 8}, {6, 7, 8, 9}};
+    return table[i][j];
+  }
+  static Matrix4 unpack(const Eigen::Matrix<Scalar, 10, 1>& v) {
+    Matrix4 W;
+    for (int i = 0; i < 4; ++i)
+      for (int j = 0; j < 4; ++j) W(i, j) = v(sym(i, j));
+    return W;
+  }
+  /// L with m(p̃ + Δ̃) = L·m(p̃) over the ten monomials (p̃ + Δ̃ = T p̃, T = [I Δ; 0 1]).
+  static Eigen::Matrix<Scalar, 10, 10> shiftMatrix(const Vector3& delta) {
+    Matrix4 T = Matrix4::Identity();
+    T.template topRightCorner<3, 1>() = delta;
+    Eigen::Matrix<Scalar, 10, 10> L = Eigen::Matrix<Scalar, 10, 10>::Zero();
+    for (int i = 0; i < 4; ++i)
+      for (int j = i; j < 4; ++j)
+        for (int k = 0; k < 4; ++k)
+          for (int l = 0; l < 4; ++l) {
+            // Each unordered monomial (k, l) is stored once: count the (k, l) and (l, k) terms.
+            const Scalar coef = T(i, k) * T(j, l);
+            if (coef != Scalar(0)) L(sym(i, j), sym(k, l)) += coef;
+          }
+    return L;
+  }
+
+  Vector3 anchor_ = Vector3::Zero();
+  Vector3 mean_ = Vector3::Zero();  // relative to anchor_
+  Matrix3 scatter_ = Matrix3::Zero();
+  MomentMatrix cov_moments_ = MomentMatrix::Zero();
+  std::uint64_t count_ = 0;
+  bool anchored_ = false;
+};
+
+/// ∂(a, b, δ)/∂pᵢ for one point pᵢ (world, xyz columns) of the least-squares fit `fit`
+/// (eq. 8, DESIGN §4): −A⁻¹ (rᵢ E + qᵢ Ωᵀ) P, with qᵢ = (u′, v′, 1), rᵢ = qᵢᵀn + w′, E = diag(1,1,0),
+/// P the xyz → uvw permutation, A = fit.normal_matrix (noise-compensated when the fit was: the
+/// compensation does not depend on the points, so the derivative keeps this form).
+template <typename Scalar>
+Mat3<Scalar> fitJacobianWrtPoint(const PlaneFit<Scalar>& fit, const Vec3<Scalar>& p_world) {
+  const Plane<Scalar>& pl = fit.plane;
+  const Mat3<Scalar> P = uvwPermutation<Scalar>(pl.mainAxis());
+  const Vec3<Scalar> puvw = P * (p_world - pl.anchor());
+  const Vec3<Scalar> q(puvw(0), puvw(1), Scalar(1));
+  const Vec3<Scalar> omega(pl.a(), pl.b(), Scalar(1));
+  const Scalar r = q.dot(pl.params()) + puvw(2);
+  Mat3<Scalar> B = q * omega.transpose();
+  B(0, 0) += r;
+  B(1, 1) += r;
+  return -(fit.normal_matrix.inverse() * B) * P;
+}
+
+using PlaneAccumulatorf = PlaneAccumulator<float>;
+using PlaneAccumulatord = PlaneAccumulator<double>;
+
+}  // namespace vmpp

@@ -1,0 +1,10 @@
+// SPDX-License-Identifier: BSD-3-Clause
+// vmpp — umbrella header: everything the library offers, Eigen as the only dependency.
+#pragma once
+
+#include "vmpp/version.hpp"
+
+#include "vmpp/core/types.hpp"
+#include "vmpp/core/point_noise_model.hpp"
+#include "vmpp/core/plane.hpp"
+#include "vmpp/core/plane_accumulator.hpp"

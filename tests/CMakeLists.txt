@@ -1,0 +1,58 @@
+find_package(Catch2 2 REQUIRED)
+include(Catch)
+
+add_library(vmpp_test_main OBJECT test_main.cpp)
+target_link_libraries(vmpp_test_main PUBLIC Catch2::Catch2)
+
+# Real recorded data lives beside the project (../shared/data); tests that need it skip without it.
+set(VMPP_SHARED_DATA_DIR "${PROJECT_SOURCE_DIR}/../shared/data" CACHE PATH "Folder of the real datasets")
+
+function(vmpp_add_test name)
+  add_executable(${name} ${ARGN} $<TARGET_OBJECTS:vmpp_test_main>)
+  target_include_directories(${name} PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
+  target_link_libraries(${name} PRIVATE vmpp::vmpp Catch2::Catch2 vmpp_project_warnings)
+  target_compile_definitions(${name} PRIVATE VMPP_SHARED_DATA_DIR="${VMPP_SHARED_DATA_DIR}")
+  catch_discover_tests(${name} TEST_PREFIX "${name}: ")
+endfunction()
+
+vmpp_add_test(vmpp_test_core core/test_point_noise_model.cpp core/test_plane.cpp core/test_plane_accumulator.cpp)
+
+# --- Packaging: the ways users consume vmpp -------------------------------------------------------
+add_test(NAME readme_snippet COMMAND vmpp_readme_snippet)
+add_test(NAME example_minimal COMMAND vmpp_minimal)
+
+set(_consumer_src "${CMAKE_CURRENT_SOURCE_DIR}/consumer")
+set(_consumer_bin "${CMAKE_CURRENT_BINARY_DIR}/consumer")
+set(_prefix "${_consumer_bin}/install_prefix")
+set(_build_type "$<IF:$<CONFIG:>,Release,$<CONFIG>>")
+
+# 1. cmake --install into a scratch prefix, then find_package(vmpp) from it.
+add_test(NAME consumer_install
+         COMMAND ${CMAKE_COMMAND} -DBUILD_DIR=${PROJECT_BINARY_DIR} -DPREFIX=${_prefix}
+                 -P ${CMAKE_CURRENT_SOURCE_DIR}/cmake/install_fresh.cmake)
+set_tests_properties(consumer_install PROPERTIES FIXTURES_SETUP vmpp_installed)
+add_test(NAME consumer_find_package
+         COMMAND ${CMAKE_CTEST_COMMAND} --build-and-test ${_consumer_src} ${_consumer_bin}/find_package
+                 --build-generator ${CMAKE_GENERATOR} --build-noclean
+                 --build-options -DVMPP_CONSUME=package -DCMAKE_PREFIX_PATH=${_prefix} -DCMAKE_BUILD_TYPE=Release
+                                 -DCMAKE_CXX_COMPILER=${CMAKE_CXX_COMPILER}
+                 --test-command vmpp_consumer)
+set_tests_properties(consumer_find_package PROPERTIES FIXTURES_REQUIRED vmpp_installed)
+
+# 2. add_subdirectory(vmpp) and 3. FetchContent with SOURCE_DIR.
+foreach(_mode subdirectory fetchcontent)
+  add_test(NAME consumer_${_mode}
+           COMMAND ${CMAKE_CTEST_COMMAND} --build-and-test ${_consumer_src} ${_consumer_bin}/${_mode}
+                   --build-generator ${CMAKE_GENERATOR} --build-noclean
+                   --build-options -DVMPP_CONSUME=${_mode} -DVMPP_SOURCE_DIR=${PROJECT_SOURCE_DIR}
+                                   -DCMAKE_BUILD_TYPE=Release -DCMAKE_CXX_COMPILER=${CMAKE_CXX_COMPILER}
+                   --test-command vmpp_consumer)
+endforeach()
+
+# 4. Copy include/vmpp into a scratch folder and compile the minimal example with a plain compiler call.
+get_target_property(_eigen_inc Eigen3::Eigen INTERFACE_INCLUDE_DIRECTORIES)
+add_test(NAME copy_headers_compile
+         COMMAND ${CMAKE_COMMAND} -DSRC_INCLUDE=${PROJECT_SOURCE_DIR}/include/vmpp -DSCRATCH=${_consumer_bin}/copied
+                 -DCXX=${CMAKE_CXX_COMPILER} "-DEIGEN_INCLUDE=${_eigen_inc}"
+                 -DSOURCE=${PROJECT_SOURCE_DIR}/examples/minimal/minimal.cpp
+                 -P ${CMAKE_CURRENT_SOURCE_DIR}/cmake/copy_headers_compile.cmake)

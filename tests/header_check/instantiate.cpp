@@ -1,0 +1,19 @@
+// Explicit instantiation of every class template of the library for float and double, compiled with
+// -Wall -Wextra -Wpedantic -Wconversion -Werror as part of vmpp_header_check: parsing a header alone
+// does not compile a template's members, this does.
+#include <vmpp/vmpp.hpp>
+
+namespace vmpp {
+template struct PointNoiseSettings<float>;
+template struct PointNoiseSettings<double>;
+template class PointNoiseModel<float>;
+template class PointNoiseModel<double>;
+template class Plane<float>;
+template class Plane<double>;
+template struct PlaneFitSettings<float>;
+template struct PlaneFitSettings<double>;
+template class PlaneAccumulator<float>;
+template class PlaneAccumulator<double>;
+template Mat3<float> fitJacobianWrtPoint(const PlaneFit<float>&, const Vec3<float>&);
+template Mat3<double> fitJacobianWrtPoint(const PlaneFit<double>&, const Vec3<double>&);
+}  // namespace vmpp
