@@ -35,11 +35,15 @@ Data<S> makeData(std::size_t n, double side) {
 template <typename S>
 void BM_Add(benchmark::State& state) {
   const auto d = makeData<S>(4096, 0.5);
+  // A fresh accumulator every 4096 points: voxels and fathers hold thousands of points, not 10^8.
   vmpp::PlaneAccumulator<S> acc;
   std::size_t i = 0;
   for (auto _ : state) {
     benchmark::DoNotOptimize(acc.add(d.p[i], d.cov[i]));
-    if (++i == d.p.size()) i = 0;
+    if (++i == d.p.size()) {
+      i = 0;
+      acc.clear();
+    }
   }
   benchmark::DoNotOptimize(acc);
   state.SetItemsProcessed(state.iterations());

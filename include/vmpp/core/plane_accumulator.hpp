@@ -82,8 +82,10 @@ struct PlaneFit {
 /// covariance of eq. 8 an exact function of sums: O(1) work per added point, no stored points.
 ///
 /// Coordinates are kept relative to an anchor (given, or the first accepted point), so points 10 km
-/// from the origin lose no precision. Not thread-safe for concurrent writes; const members may be
-/// called concurrently.
+/// from the origin lose no precision. With Scalar = float the point count stops being exact in the
+/// arithmetic beyond 2²⁴ ≈ 1.7·10⁷ points (and the Welford mean update stalls): use double for
+/// accumulators that may collect more, e.g. the father of a very large merged floor.
+/// Not thread-safe for concurrent writes; const members may be called concurrently.
 template <typename Scalar>
 class PlaneAccumulator {
  public:
@@ -103,8 +105,9 @@ class PlaneAccumulator {
   /// detail::maxMagnitude relative to the anchor.
   bool add(const Vector3& p_world, const Matrix3& cov_world) {
     if (!p_world.allFinite() || !cov_world.allFinite()) return false;
-    const Vector3 anchor = anchored_ ? anchor_ : p_world;
-    const Vector3 r = p_world - anchor;
+    // Relative to the anchor; the first point of an unanchored accumulator becomes the anchor.
+    Vector3 r = Vector3::Zero();
+    if (anchored_) r = p_world - anchor_;
     const Scalar lim = detail::maxMagnitude<Scalar>();
     if (!(r.cwiseAbs().maxCoeff() <= lim) || !(cov_world.cwiseAbs().maxCoeff() <= lim)) return false;
     const Scalar c00 = cov_world(0, 0), c01 = cov_world(0, 1), c02 = cov_world(0, 2);
@@ -116,22 +119,23 @@ class PlaneAccumulator {
       return false;
 
     if (!anchored_) {
-      anchor_ = anchor;
+      anchor_ = p_world;
       anchored_ = true;
     }
     ++count_;
-    const Scalar n = static_cast<Scalar>(count_);
+    const Scalar n = countAsScalar(count_);
     // Welford update of mean and scatter (relative to the anchor).
     const Vector3 d = r - mean_;
     mean_ += d / n;
     scatter_.noalias() += ((n - Scalar(1)) / n) * (d * d.transpose());
-    // Eq. 8 moments: C += m(p̃)·s(Σ)ᵀ.
+    // Eq. 8 moments: C += m(p̃)·s(Σ)ᵀ, one column at a time (GCC -O3 vectorises the outer-product
+    // expression poorly for float: 25 ns against 18 ns per add, measured).
     Eigen::Matrix<Scalar, 10, 1> m;
     m << r.x() * r.x(), r.x() * r.y(), r.x() * r.z(), r.y() * r.y(), r.y() * r.z(), r.z() * r.z(), r.x(), r.y(),
         r.z(), Scalar(1);
     Eigen::Matrix<Scalar, 6, 1> s;
     s << c00, c01, c02, c11, c12, c22;
-    cov_moments_.noalias() += m * s.transpose();
+    for (int j = 0; j < 6; ++j) cov_moments_.col(j) += s(j) * m;
     return true;
   }
 
@@ -146,8 +150,8 @@ class PlaneAccumulator {
     }
     const Vector3 delta = other.anchor_ - anchor_;  // other-relative → this-relative: r + delta
     if (!(delta.cwiseAbs().maxCoeff() <= detail::maxMagnitude<Scalar>())) return false;
-    const Scalar na = static_cast<Scalar>(count_);
-    const Scalar nb = static_cast<Scalar>(other.count_);
+    const Scalar na = countAsScalar(count_);
+    const Scalar nb = countAsScalar(other.count_);
     const Scalar nt = na + nb;
     const Vector3 dmu = (other.mean_ + delta) - mean_;
     mean_ += dmu * (nb / nt);
@@ -171,7 +175,7 @@ class PlaneAccumulator {
   const Matrix3& scatter() const noexcept { return scatter_; }
   /// Point covariance scatter/N (m²), zero when empty.
   Matrix3 pointCovariance() const {
-    return count_ ? Matrix3(scatter_ / static_cast<Scalar>(count_)) : Matrix3::Zero();
+    return count_ ? Matrix3(scatter_ / countAsScalar(count_)) : Matrix3::Zero();
   }
   /// The raw eq. 8 moments (rows: xx xy xz yy yz zz x y z 1 of p̃ relative to anchor(); columns:
   /// Σxx Σxy Σxz Σyy Σyz Σzz). Exposed for serialisation and tests.
@@ -183,7 +187,7 @@ class PlaneAccumulator {
   std::optional<PlaneFit<Scalar>> fit(const PlaneFitSettings<Scalar>& settings = {},
                                       std::optional<Axis> main_axis = std::nullopt) const {
     if (count_ < std::max<std::uint64_t>(3, settings.min_points)) return std::nullopt;
-    const Scalar n_pts = static_cast<Scalar>(count_);
+    const Scalar n_pts = countAsScalar(count_);
     const Matrix3 C = scatter_ / n_pts;
     Eigen::SelfAdjointEigenSolver<Matrix3> es;
     es.computeDirect(C);
@@ -286,6 +290,8 @@ class PlaneAccumulator {
   }
 
  private:
+  /// Through a signed integer: one instruction on x86-64, where unsigned 64-bit → float is several.
+  static Scalar countAsScalar(std::uint64_t n) { return static_cast<Scalar>(static_cast<std::int64_t>(n)); }
   /// Index of monomial p̃_i p̃_j (i, j in 0..3, 3 = the constant) in the 10-vector, and of
   /// covariance entry (j, k) in the 6-vector (the same table restricted to 0..2).
   static constexpr int sym(int i, int j) {
