@@ -8,3 +8,6 @@
 #include "vmpp/core/point_noise_model.hpp"
 #include "vmpp/core/plane.hpp"
 #include "vmpp/core/plane_accumulator.hpp"
+
+#include "vmpp/map/voxel_key.hpp"
+#include "vmpp/map/plane_forest.hpp"

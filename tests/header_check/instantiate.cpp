@@ -16,4 +16,8 @@ template class PlaneAccumulator<float>;
 template class PlaneAccumulator<double>;
 template Mat3<float> fitJacobianWrtPoint(const PlaneFit<float>&, const Vec3<float>&);
 template Mat3<double> fitJacobianWrtPoint(const PlaneFit<double>&, const Vec3<double>&);
+template std::optional<VoxelKey> voxelKeyOf(const Vec3<float>&, float);
+template std::optional<VoxelKey> voxelKeyOf(const Vec3<double>&, double);
+template Vec3<float> VoxelKey::centre(float) const;
+template Vec3<double> VoxelKey::centre(double) const;
 }  // namespace vmpp

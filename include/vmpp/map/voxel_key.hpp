@@ -1,0 +1,76 @@
+// SPDX-License-Identifier: BSD-3-Clause
+// vmpp — integer voxel coordinates of a point, and a named hasher for them (no std::hash
+// specialisation: STYLE §10).
+#pragma once
+
+#include <cmath>
+#include <cstddef>
+#include <cstdint>
+#include <optional>
+
+#include <Eigen/Core>
+
+#include "vmpp/core/types.hpp"
+
+namespace vmpp {
+
+/// Integer coordinates of a cubic voxel: the voxel spans [key·size, (key + 1)·size) on each axis.
+struct VoxelKey {
+  std::int32_t x = 0;
+  std::int32_t y = 0;
+  std::int32_t z = 0;
+
+  friend bool operator==(const VoxelKey& a, const VoxelKey& b) noexcept {
+    return a.x == b.x && a.y == b.y && a.z == b.z;
+  }
+  friend bool operator!=(const VoxelKey& a, const VoxelKey& b) noexcept { return !(a == b); }
+
+  /// Neighbour at integer offset (dx, dy, dz). The caller keeps offsets within range.
+  VoxelKey offset(std::int32_t dx, std::int32_t dy, std::int32_t dz) const noexcept { return {x + dx, y + dy, z + dz}; }
+
+  /// Centre of the voxel in world metres.
+  template <typename Scalar>
+  Vec3<Scalar> centre(Scalar voxel_size_m) const {
+    return Vec3<Scalar>((static_cast<Scalar>(x) + Scalar(0.5)) * voxel_size_m,
+                        (static_cast<Scalar>(y) + Scalar(0.5)) * voxel_size_m,
+                        (static_cast<Scalar>(z) + Scalar(0.5)) * voxel_size_m);
+  }
+};
+
+/// Largest |key component| produced by voxelKeyOf: one below the int32 limit, so that the offsets
+/// of a 26-neighbourhood never overflow.
+inline constexpr std::int32_t kMaxVoxelKeyComponent = 2147483646;
+
+/// Key of the voxel holding p_world: floor(p / size) per axis. Exact at negative multiples of the
+/// size (−1.0 m with 0.5 m voxels is key −2; the reference code's truncate-then-decrement gives −3).
+/// Empty for non-finite coordinates or keys beyond ±kMaxVoxelKeyComponent.
+template <typename Scalar>
+std::optional<VoxelKey> voxelKeyOf(const Vec3<Scalar>& p_world, Scalar voxel_size_m) {
+  VoxelKey k;
+  std::int32_t* out[3] = {&k.x, &k.y, &k.z};
+  for (int i = 0; i < 3; ++i) {
+    const double f = std::floor(static_cast<double>(p_world(i)) / static_cast<double>(voxel_size_m));
+    if (!(std::abs(f) <= static_cast<double>(kMaxVoxelKeyComponent))) return std::nullopt;  // also NaN
+    *out[i] = static_cast<std::int32_t>(f);
+  }
+  return k;
+}
+
+/// Hasher for VoxelKey, for std::unordered_map<VoxelKey, T, VoxelKeyHash> and similar tables.
+/// Multiplies each component by a large odd constant and applies the splitmix64 finaliser, so that
+/// neighbouring keys spread over all buckets (a plain xor of prime products clusters on grids).
+struct VoxelKeyHash {
+  std::size_t operator()(const VoxelKey& k) const noexcept {
+    std::uint64_t h = static_cast<std::uint64_t>(static_cast<std::uint32_t>(k.x)) * 0x9E3779B97F4A7C15ull;
+    h ^= static_cast<std::uint64_t>(static_cast<std::uint32_t>(k.y)) * 0xC2B2AE3D27D4EB4Full;
+    h ^= static_cast<std::uint64_t>(static_cast<std::uint32_t>(k.z)) * 0x165667B19E3779F9ull;
+    h ^= h >> 30;
+    h *= 0xBF58476D1CE4E5B9ull;
+    h ^= h >> 27;
+    h *= 0x94D049BB133111EBull;
+    h ^= h >> 31;
+    return static_cast<std::size_t>(h);
+  }
+};
+
+}  // namespace vmpp
