@@ -5,9 +5,11 @@
 #include "vmpp/version.hpp"
 
 #include "vmpp/core/types.hpp"
+#include "vmpp/core/chi_square.hpp"
 #include "vmpp/core/point_noise_model.hpp"
 #include "vmpp/core/plane.hpp"
 #include "vmpp/core/plane_accumulator.hpp"
 
 #include "vmpp/map/voxel_key.hpp"
 #include "vmpp/map/plane_forest.hpp"
+#include "vmpp/map/voxel_map.hpp"

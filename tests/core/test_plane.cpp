@@ -166,3 +166,35 @@ TEST_CASE("float planes agree with double planes", "[plane][float]") {
     if (pd3) CHECK(relativeError(pf3->params(), pd3->params()) < 1e-5);
   }
 }
+
+TEST_CASE("signed-distance Jacobian matches numeric differentiation (not the paper's form)", "[plane][jacobian]") {
+  auto rng = vmpp_test::makeRng(26);
+  int eligible = 0, paper_wrong = 0;
+  for (Axis k : kAxes) {
+    for (int trial = 0; trial < 30; ++trial) {
+      const Planed pl = randomPlane(rng, k, Eigen::Vector3d(3, -2, 1));
+      const Eigen::Vector3d q = pl.anchor() + 0.8 * vmpp_test::gaussVec(rng);  // h far from 0
+      const auto f = [&](const Eigen::VectorXd& x) -> Eigen::VectorXd {
+        Eigen::VectorXd out(1);
+        out(0) = Planed(k, pl.anchor(), x, Eigen::Matrix3d::Zero()).signedDistance(q);
+        return out;
+      };
+      const Eigen::MatrixXd Jn = numericJacobian(f, pl.params());
+      const Eigen::Matrix<double, 1, 3> J = pl.signedDistanceJacobian(q);
+      CHECK(relativeError(J, Jn) < 1e-6);
+      CHECK(pl.signedDistanceVariance(q) == Approx((J * pl.covariance() * J.transpose())(0, 0)).epsilon(1e-12));
+      // The paper's printed form x(1 − h/‖Ω‖²)/‖Ω‖ differs once h is not small.
+      const auto idx = vmpp::uvwIndices(k);
+      const double norm = pl.omega().norm(), h = pl.signedDistance(q);
+      const Eigen::Vector3d d = q - pl.anchor();
+      const double paper_a = d(idx[0]) * (1.0 - h / (norm * norm)) / norm;
+      if (std::abs(h) > 0.3) {
+        ++eligible;
+        paper_wrong += std::abs(paper_a - Jn(0, 0)) > 1e-3 * std::abs(Jn(0, 0));
+      }
+    }
+  }
+  INFO(paper_wrong << " of " << eligible << " points with |h| > 0.3 m expose the paper's form");
+  CHECK(eligible > 20);
+  CHECK(paper_wrong > eligible * 3 / 4);
+}

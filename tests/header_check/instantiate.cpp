@@ -20,4 +20,8 @@ template std::optional<VoxelKey> voxelKeyOf(const Vec3<float>&, float);
 template std::optional<VoxelKey> voxelKeyOf(const Vec3<double>&, double);
 template Vec3<float> VoxelKey::centre(float) const;
 template Vec3<double> VoxelKey::centre(double) const;
+template struct VoxelMapSettings<float>;
+template struct VoxelMapSettings<double>;
+template class VoxelMap<float>;
+template class VoxelMap<double>;
 }  // namespace vmpp

@@ -67,6 +67,25 @@ class Plane {
     return (n.dot(p_world - anchor_) + params_(2)) / n.norm();
   }
 
+  /// ∂h/∂(a, b, δ) of the signed distance h(p) at p_world (DESIGN §6):
+  ///   ((u′ − h·a/‖Ω‖)/‖Ω‖, (v′ − h·b/‖Ω‖)/‖Ω‖, 1/‖Ω‖),  p′ = p − anchor in (u, v, w).
+  /// (The paper and its code print x(1 − h/‖Ω‖²)/‖Ω‖, which is wrong unless h ≈ 0.)
+  Eigen::Matrix<Scalar, 1, 3> signedDistanceJacobian(const Vector3& p_world) const {
+    const auto idx = uvwIndices(axis_);
+    const Vector3 n = omega();
+    const Scalar norm = n.norm();
+    const Vector3 d = p_world - anchor_;
+    const Scalar h = (n.dot(d) + params_(2)) / norm;
+    return Eigen::Matrix<Scalar, 1, 3>((d(idx[0]) - h * params_(0) / norm) / norm,
+                                       (d(idx[1]) - h * params_(1) / norm) / norm, Scalar(1) / norm);
+  }
+
+  /// Variance of h(p_world) from the plane's covariance (m²).
+  Scalar signedDistanceVariance(const Vector3& p_world) const {
+    const Eigen::Matrix<Scalar, 1, 3> J = signedDistanceJacobian(p_world);
+    return (J * cov_ * J.transpose())(0, 0);
+  }
+
   /// The same plane at a new anchor: δ₂ = δ + a·Δu + b·Δv + Δw, Δ = new_anchor − anchor; linear and
   /// exact, Σ₂ = J Σ Jᵀ with J = [[1,0,0],[0,1,0],[Δu,Δv,1]] (optionally returned).
   Plane reanchored(const Vector3& new_anchor, Matrix3* J_new_old = nullptr) const {

@@ -29,6 +29,10 @@ struct PlaneFitSettings {
   /// (scatter/N, m²) is at most this. 0.0025 m² (5 cm RMS thickness) suits 0.5 m voxels: a uniformly
   /// filled 0.5 m cube gives ~0.021; peers use 0.01 for 3 m voxels.
   Scalar planarity_max_min_eigenvalue_m2 = Scalar(0.0025);
+  /// Planarity also needs in-plane extent: λ_mid ≥ ratio·λ_min. A voxel whose plane only clips a
+  /// corner (a sliver as thin in-plane as it is thick) gives a fit the eq. 8 covariance cannot
+  /// describe. 0 disables the condition (the paper's planarity test).
+  Scalar planarity_min_mid_to_min_ratio = Scalar(0);
   /// Degeneracy: the set is treated as collinear/coincident when λ_mid ≤ ratio·λ_max (and when the
   /// projected 2x2 normal matrix is as close to singular). Default 1000·ε of the scalar type.
   Scalar degenerate_eigenvalue_ratio = Scalar(1000) * std::numeric_limits<Scalar>::epsilon();
@@ -49,6 +53,8 @@ struct PlaneFitSettings {
                                   std::to_string(min_points));
     if (!std::isfinite(planarity_max_min_eigenvalue_m2) || planarity_max_min_eigenvalue_m2 <= Scalar(0))
       throw std::invalid_argument("vmpp::PlaneFitSettings::planarity_max_min_eigenvalue_m2 must be finite and > 0");
+    if (!std::isfinite(planarity_min_mid_to_min_ratio) || planarity_min_mid_to_min_ratio < Scalar(0))
+      throw std::invalid_argument("vmpp::PlaneFitSettings::planarity_min_mid_to_min_ratio must be finite and >= 0");
     if (!std::isfinite(degenerate_eigenvalue_ratio) || degenerate_eigenvalue_ratio <= Scalar(0) ||
         degenerate_eigenvalue_ratio >= Scalar(1))
       throw std::invalid_argument("vmpp::PlaneFitSettings::degenerate_eigenvalue_ratio must be in (0, 1)");
@@ -199,7 +205,8 @@ class PlaneAccumulator {
     out.eigenvalues = ev.cwiseMax(Scalar(0));
     out.pca_normal = es.eigenvectors().col(0);
     out.num_points = count_;
-    out.planar = ev(0) <= settings.planarity_max_min_eigenvalue_m2;
+    out.planar = ev(0) <= settings.planarity_max_min_eigenvalue_m2 &&
+                 ev(1) >= settings.planarity_min_mid_to_min_ratio * ev(0);
 
     const Axis k = main_axis ? *main_axis : dominantAxis(out.pca_normal);
     const auto idx = uvwIndices(k);

@@ -1,0 +1,502 @@
+// SPDX-License-Identifier: BSD-3-Clause
+// vmpp — the mergeable voxel plane map of VoxelMap++ (paper §III-C, Algorithm 1, eq. 9–11;
+// DESIGN §4–5).
+#pragma once
+
+#include <algorithm>
+#include <cmath>
+#include <cstdint>
+#include <memory>
+#include <optional>
+#include <stdexcept>
+#include <string>
+#include <unordered_map>
+#include <vector>
+
+#include <Eigen/Core>
+#include <Eigen/Eigenvalues>
+#include <Eigen/LU>
+
+#include "vmpp/core/chi_square.hpp"
+#include "vmpp/core/plane.hpp"
+#include "vmpp/core/plane_accumulator.hpp"
+#include "vmpp/core/types.hpp"
+#include "vmpp/map/plane_forest.hpp"
+#include "vmpp/map/voxel_key.hpp"
+
+namespace vmpp {
+
+/// How two coplanar fathers are fused into one (DESIGN §5).
+enum class FusionMode : std::uint8_t {
+  /// Sum the two trees' moment accumulators and refit: the least-squares plane over every point
+  /// ever merged, with its eq. 8 covariance.
+  kExact = 0,
+  /// Information form at a common anchor and main axis: Σ = (Σ₁⁻¹ + Σ₂⁻¹)⁻¹, n = Σ(Σ₁⁻¹n₁ + Σ₂⁻¹n₂).
+  kInformation = 1,
+  /// The paper's trace weighting (eq. 10–11): n = (tr Σ₂·n₁ + tr Σ₁·n₂)/(tr Σ₁ + tr Σ₂),
+  /// Σ = w₁²Σ₁ + w₂²Σ₂ with the same weights.
+  kTrace = 2,
+};
+
+/// Settings of VoxelMap. Every field has a unit and a source; validate() throws naming the field.
+template <typename Scalar>
+struct VoxelMapSettings {
+  /// Edge of a voxel, metres. 0.5 m as in VoxelMap++'s evaluation.
+  Scalar voxel_size_m = Scalar(0.5);
+  /// Points a voxel collects before its first fit (the reference code fits above 5).
+  std::uint32_t points_to_first_fit = 5;
+  /// Points at which a voxel converges: its plane is frozen and offered to merging (paper: 50; the
+  /// reference code uses 100).
+  std::uint32_t points_to_converge = 50;
+  /// Fit settings, including the planarity threshold on λ_min (m²).
+  PlaneFitSettings<Scalar> fit{};
+  /// Merge converged coplanar voxels into fathers (Algorithm 1). Off: every voxel keeps its plane.
+  bool merging = true;
+  /// How fathers are fused; the default is the mode the floor test measures best.
+  FusionMode fusion = FusionMode::kExact;
+  /// Neighbours a newly converged voxel is tested against: 6 (faces), 18 (+edges) or 26 (+corners).
+  int merge_neighbourhood = 26;
+  /// Confidence of the coplanarity test on γ = Δᵀ(Σ₁+Σ₂)⁻¹Δ (eq. 9): merge when γ is below the χ²₃
+  /// quantile of this probability. The paper uses 0.95 (γ < 7.815); a voxel is tested essentially once
+  /// (when it converges), so 0.95 leaves ~5% of the voxels of a flat floor as separate fathers
+  /// (measured: 82 of 1600). 0.999 (γ < 16.27) leaves ~0.1% while a 5 cm step between 0.5 m voxels
+  /// still gives γ ≈ 300.
+  double coplanarity_confidence = 0.999;
+  /// A plane takes part in the eq. 9 test only when its in-plane extent is well above its
+  /// thickness: λ_mid ≥ ratio·λ_min of its points. Below that (a plane clipping a voxel corner) its
+  /// (a, b, δ) covariance is not trustworthy — on a 45° roof such voxels have mean NEES 4.8 — so it
+  /// joins a reliable neighbouring father only if its points fit that father's plane (a point
+  /// residual χ²_N test from the moments), and is never compared through its own parameters.
+  /// Measured on the roof: ratio 10 brings the reliable voxels' NEES to 3.2. 0: every plane is reliable.
+  Scalar reliable_extent_ratio = Scalar(10);
+  /// Physical guard against over-confident covariances: largest angle between the two normals, rad.
+  /// Default 10° (0.1745 rad): well outside the normal noise of a converged 0.5 m voxel (σ ≈ 1.1° at
+  /// 2 cm point noise), so that the χ² test decides; 3° rejected a third of the true coplanar pairs
+  /// in the floor test.
+  Scalar max_normal_angle_rad = Scalar(0.1745);
+  /// Physical guard: largest distance of each plane's anchor from the other plane, metres. Default
+  /// 2 cm, below the 5 cm steps a map must keep apart.
+  Scalar max_offset_m = Scalar(0.02);
+
+  void validate() const {
+    auto fail = [](const char* field, const std::string& why) {
+      throw std::invalid_argument(std::string("vmpp::VoxelMapSettings::") + field + " " + why);
+    };
+    if (!std::isfinite(voxel_size_m) || !(voxel_size_m > Scalar(0))) fail("voxel_size_m", "must be finite and > 0");
+    if (points_to_first_fit < 3) fail("points_to_first_fit", "must be >= 3");
+    if (points_to_converge < points_to_first_fit) fail("points_to_converge", "must be >= points_to_first_fit");
+    if (merge_neighbourhood != 6 && merge_neighbourhood != 18 && merge_neighbourhood != 26)
+      fail("merge_neighbourhood", "must be 6, 18 or 26");
+    if (!(coplanarity_confidence > 0.0 && coplanarity_confidence < 1.0))
+      fail("coplanarity_confidence", "must be in (0, 1)");
+    if (!std::isfinite(max_normal_angle_rad) || !(max_normal_angle_rad > Scalar(0)))
+      fail("max_normal_angle_rad", "must be > 0");
+    if (!std::isfinite(max_offset_m) || !(max_offset_m > Scalar(0))) fail("max_offset_m", "must be > 0");
+    if (!std::isfinite(reliable_extent_ratio) || reliable_extent_ratio < Scalar(0))
+      fail("reliable_extent_ratio", "must be finite and >= 0");
+    if (fusion != FusionMode::kExact && fusion != FusionMode::kInformation && fusion != FusionMode::kTrace)
+      fail("fusion", "is not a FusionMode");
+    fit.validate();
+  }
+};
+
+/// What one insert did.
+struct InsertResult {
+  std::size_t accepted = 0;          ///< points added to a voxel (or dropped into a converged one)
+  std::size_t rejected_invalid = 0;  ///< non-finite point or invalid covariance
+  std::size_t rejected_range = 0;    ///< beyond the voxel key range
+  std::size_t newly_converged = 0;   ///< voxels that converged during this insert
+  std::size_t merges = 0;            ///< unions performed by Algorithm 1
+  /// Coplanarity tests that said no, by reason (a pair can be tested again from another neighbour).
+  std::size_t merge_rejected_angle = 0;   ///< normals further apart than max_normal_angle_rad
+  std::size_t merge_rejected_offset = 0;  ///< offset beyond max_offset_m
+  std::size_t merge_rejected_chi2 = 0;    ///< γ beyond the coplanarity quantile (eq. 9), or not comparable
+  std::size_t merge_rejected_residual = 0;  ///< a low-extent plane whose points do not fit the father
+  std::size_t merge_skipped_unreliable = 0;  ///< both planes of low extent: not compared
+};
+
+/// Counts of the map, and the bytes its containers hold.
+struct VoxelMapStats {
+  std::size_t voxels = 0;         ///< voxels in the table
+  std::size_t planar_voxels = 0;  ///< voxels that have a plane (own or their father's)
+  std::size_t converged = 0;      ///< converged planar voxels (members of the forest's trees)
+  std::size_t fathers = 0;        ///< roots among converged planar voxels (singletons included)
+  std::size_t kids = 0;           ///< converged planar voxels that are not roots
+  std::size_t points_held = 0;    ///< points summarised in live accumulators (no point is stored)
+  std::size_t bytes_held = 0;     ///< table, voxel records, forest and payloads (capacities)
+};
+
+/// A plane found for a query point.
+template <typename Scalar>
+struct PlaneMatch {
+  const Plane<Scalar>* plane = nullptr;  ///< owned by the map; valid until the next insert
+  std::uint32_t father_id = 0;           ///< root voxel id, stable while the map is not changed
+  bool converged = false;                ///< from a converged (frozen) voxel or father
+};
+
+/// The mergeable voxel plane map.
+///
+/// Thread-safety: const members (queries, stats) may run concurrently with each other; insert must
+/// not run concurrently with anything. Plane pointers returned by queries stay valid until the next
+/// insert or clear.
+template <typename Scalar>
+class VoxelMap {
+ public:
+  using Vector3 = Vec3<Scalar>;
+  using Matrix3 = Mat3<Scalar>;
+  using Settings = VoxelMapSettings<Scalar>;
+
+  /// Throws std::invalid_argument naming the first invalid field.
+  explicit VoxelMap(const Settings& settings = Settings()) : settings_(settings) {
+    settings_.validate();
+    coplanarity_chi2_ = static_cast<Scalar>(chiSquareQuantile(settings_.coplanarity_confidence, 3));
+  }
+
+  const Settings& settings() const noexcept { return settings_; }
+
+  /// Inserts world points with their world covariances (m²). Sizes must match (std::invalid_argument
+  /// otherwise). Points are accepted or counted as rejected; the map stays consistent either way.
+  InsertResult insert(const std::vector<Vector3>& p_world, const std::vector<Matrix3>& cov_world) {
+    if (p_world.size() != cov_world.size())
+      throw std::invalid_argument("vmpp::VoxelMap::insert: " + std::to_string(p_world.size()) + " points but " +
+                                  std::to_string(cov_world.size()) + " covariances");
+    InsertResult res;
+    newly_converged_.clear();
+    for (std::size_t i = 0; i < p_world.size(); ++i) insertOne(p_world[i], cov_world[i], res);
+    res.newly_converged = newly_converged_.size();
+    if (settings_.merging) mergeNewlyConverged(res);
+    return res;
+  }
+
+  /// Plane for a world point: its voxel's father plane (converged) or its own current plane.
+  std::optional<PlaneMatch<Scalar>> lookup(const Vector3& p_world) const {
+    const auto key = voxelKeyOf<Scalar>(p_world, settings_.voxel_size_m);
+    if (!key) return std::nullopt;
+    return lookup(*key);
+  }
+
+  std::optional<PlaneMatch<Scalar>> lookup(const VoxelKey& key) const {
+    const auto it = table_.find(key);
+    if (it == table_.end()) return std::nullopt;
+    const std::uint32_t v = it->second;
+    const Voxel& vx = voxels_[v];
+    if (vx.state == State::kConverged) {
+      const std::uint32_t r = forest_.root(v);
+      return PlaneMatch<Scalar>{&voxels_[r].payload->plane, r, true};
+    }
+    if (vx.state == State::kCollecting && vx.payload && vx.payload->has_plane)
+      return PlaneMatch<Scalar>{&vx.payload->plane, v, false};
+    return std::nullopt;
+  }
+
+  /// Father id (root voxel id) of the voxel holding p_world, if it is converged and planar.
+  std::optional<std::uint32_t> fatherOf(const Vector3& p_world) const {
+    const auto m = lookup(p_world);
+    if (!m || !m->converged) return std::nullopt;
+    return m->father_id;
+  }
+
+  VoxelMapStats stats() const {
+    VoxelMapStats s;
+    s.voxels = voxels_.size();
+    std::size_t payload_bytes = 0;
+    for (std::uint32_t v = 0; v < voxels_.size(); ++v) {
+      const Voxel& vx = voxels_[v];
+      if (vx.payload) {
+        payload_bytes += sizeof(Payload);
+        s.points_held += static_cast<std::size_t>(vx.payload->acc.size());
+      }
+      if (vx.state == State::kConverged) {
+        ++s.converged;
+        ++s.planar_voxels;
+        if (forest_.isRoot(v)) ++s.fathers; else ++s.kids;
+      } else if (vx.state == State::kCollecting && vx.payload && vx.payload->has_plane) {
+        ++s.planar_voxels;
+      }
+    }
+    // unordered_map: bucket array plus one node per element (key, value, next pointer, cached hash).
+    const std::size_t node_bytes = sizeof(void*) + sizeof(std::pair<const VoxelKey, std::uint32_t>) + sizeof(std::size_t);
+    s.bytes_held = table_.bucket_count() * sizeof(void*) + table_.size() * node_bytes +
+                   voxels_.capacity() * sizeof(Voxel) + forest_.bytesHeld() + payload_bytes +
+                   newly_converged_.capacity() * sizeof(std::uint32_t);
+    return s;
+  }
+
+  /// Calls f(father_id, plane, kid_count) for every father (root of converged planar voxels).
+  template <typename F>
+  void forEachFather(F&& f) const {
+    for (std::uint32_t v = 0; v < voxels_.size(); ++v)
+      if (voxels_[v].state == State::kConverged && forest_.isRoot(v))
+        f(v, static_cast<const Plane<Scalar>&>(voxels_[v].payload->plane), forest_.kidCount(v));
+  }
+
+  /// Calls f(voxel_id, key, father_id) for every converged planar voxel.
+  template <typename F>
+  void forEachConvergedVoxel(F&& f) const {
+    for (std::uint32_t v = 0; v < voxels_.size(); ++v)
+      if (voxels_[v].state == State::kConverged) f(v, voxels_[v].key, forest_.root(v));
+  }
+
+  const PlaneForest& forest() const noexcept { return forest_; }
+
+  void clear() {
+    table_.clear();
+    voxels_.clear();
+    forest_.clear();
+    newly_converged_.clear();
+  }
+
+ private:
+  enum class State : std::uint8_t { kCollecting, kConverged, kNonPlanar };
+
+  struct Payload {
+    PlaneAccumulator<Scalar> acc;
+    Plane<Scalar> plane;
+    bool has_plane = false;
+    bool reliable = false;  // λ_mid ≥ reliable_extent_ratio·λ_min: may take part in eq. 9
+    explicit Payload(const Vector3& anchor) : acc(anchor) {}
+  };
+
+  struct Voxel {
+    VoxelKey key;
+    State state = State::kCollecting;
+    std::unique_ptr<Payload> payload;  // collecting voxels and fathers only
+  };
+
+  void insertOne(const Vector3& p, const Matrix3& cov, InsertResult& res) {
+    if (!p.allFinite() || !cov.allFinite()) {
+      ++res.rejected_invalid;
+      return;
+    }
+    const auto key = voxelKeyOf<Scalar>(p, settings_.voxel_size_m);
+    if (!key) {
+      ++res.rejected_range;
+      return;
+    }
+    auto it = table_.find(*key);
+    std::uint32_t v;
+    if (it == table_.end()) {
+      v = static_cast<std::uint32_t>(voxels_.size());
+      Voxel vx;
+      vx.key = *key;
+      vx.payload = std::make_unique<Payload>(key->template centre<Scalar>(settings_.voxel_size_m));
+      // Validate before creating the voxel so that a rejected point leaves no empty voxel behind.
+      if (!vx.payload->acc.add(p, cov)) {
+        ++res.rejected_invalid;
+        return;
+      }
+      voxels_.push_back(std::move(vx));
+      const auto node = forest_.makeNode();
+      (void)node;  // node ids equal voxel ids
+      table_.emplace(*key, v);
+    } else {
+      v = it->second;
+      Voxel& vx = voxels_[v];
+      if (vx.state != State::kCollecting) {
+        ++res.accepted;  // a frozen voxel ignores further points (paper §III-C-2)
+        return;
+      }
+      if (!vx.payload->acc.add(p, cov)) {
+        ++res.rejected_invalid;
+        return;
+      }
+    }
+    ++res.accepted;
+    updateVoxel(v);
+  }
+
+  /// Life cycle (paper §III-C-2): fit once enough points, refit while collecting, converge or give up
+  /// at the limit.
+  void updateVoxel(std::uint32_t v) {
+    Voxel& vx = voxels_[v];
+    Payload& pl = *vx.payload;
+    const auto n = pl.acc.size();
+    if (n < settings_.points_to_first_fit) return;
+    const auto fit = pl.acc.fit(settings_.fit);
+    pl.has_plane = fit && fit->planar;
+    if (pl.has_plane) {
+      pl.plane = fit->plane;
+      pl.reliable = extentReliable(fit->eigenvalues);
+    }
+    if (n < settings_.points_to_converge) return;
+    if (pl.has_plane) {
+      vx.state = State::kConverged;
+      newly_converged_.push_back(v);
+    } else {
+      vx.state = State::kNonPlanar;
+      vx.payload.reset();
+    }
+  }
+
+  /// Algorithm 1: each newly converged voxel is tested against its converged neighbours' fathers.
+  void mergeNewlyConverged(InsertResult& res) {
+    const int nb = settings_.merge_neighbourhood;
+    for (const std::uint32_t v : newly_converged_) {
+      const VoxelKey key = voxels_[v].key;
+      for (int dx = -1; dx <= 1; ++dx)
+        for (int dy = -1; dy <= 1; ++dy)
+          for (int dz = -1; dz <= 1; ++dz) {
+            const int manhattan = std::abs(dx) + std::abs(dy) + std::abs(dz);
+            if (manhattan == 0 || (nb == 6 && manhattan > 1) || (nb == 18 && manhattan > 2)) continue;
+            if (std::abs(static_cast<std::int64_t>(key.x) + dx) > kMaxVoxelKeyComponent ||
+                std::abs(static_cast<std::int64_t>(key.y) + dy) > kMaxVoxelKeyComponent ||
+                std::abs(static_cast<std::int64_t>(key.z) + dz) > kMaxVoxelKeyComponent)
+              continue;
+            const auto it = table_.find(key.offset(dx, dy, dz));
+            if (it == table_.end() || voxels_[it->second].state != State::kConverged) continue;
+            const std::uint32_t ra = forest_.root(v), rb = forest_.root(it->second);
+            if (ra == rb) continue;
+            const Payload& pa = *voxels_[ra].payload;
+            const Payload& pb = *voxels_[rb].payload;
+            Coplanarity verdict;
+            if (pa.reliable && pb.reliable) {
+              verdict = coplanar(pa.plane, pb.plane);
+            } else if (pa.reliable || pb.reliable) {
+              verdict = pa.reliable ? pointsFit(pb.acc, pa.plane) : pointsFit(pa.acc, pb.plane);
+            } else {
+              ++res.merge_skipped_unreliable;
+              continue;
+            }
+            switch (verdict) {
+              case Coplanarity::kYes:
+                fuse(ra, rb);
+                ++res.merges;
+                break;
+              case Coplanarity::kAngle:
+                ++res.merge_rejected_angle;
+                break;
+              case Coplanarity::kOffset:
+                ++res.merge_rejected_offset;
+                break;
+              case Coplanarity::kChi2:
+                ++res.merge_rejected_chi2;
+                break;
+              case Coplanarity::kResidual:
+                ++res.merge_rejected_residual;
+                break;
+            }
+          }
+    }
+  }
+
+  enum class Coplanarity : std::uint8_t { kYes, kAngle, kOffset, kChi2, kResidual };
+
+  bool extentReliable(const Vector3& eigenvalues_ascending) const {
+    return eigenvalues_ascending(1) >= settings_.reliable_extent_ratio * eigenvalues_ascending(0);
+  }
+
+  /// Do the points of `acc` fit `plane`? With h̄ the signed distance of their centroid, S their
+  /// scatter, σ̄² = n̂ᵀ(Σᵢ Σ_pᵢ)n̂/N the mean noise variance along n̂ and σ_f² the plane's own
+  /// variance at the centroid: T = h̄²/(σ̄²/N + σ_f²) + n̂ᵀSn̂/σ̄² ~ χ²_N when they lie on it.
+  Coplanarity pointsFit(const PlaneAccumulator<Scalar>& acc, const Plane<Scalar>& plane) const {
+    const Scalar n_pts = static_cast<Scalar>(static_cast<std::int64_t>(acc.size()));
+    const Vector3 m = acc.mean();
+    const Scalar h = plane.signedDistance(m);
+    if (!(std::abs(h) <= settings_.max_offset_m)) return Coplanarity::kOffset;
+    const Vector3 n = plane.normal();
+    const auto sum_cov = acc.covarianceMoments().row(9);  // Σᵢ Σ_pᵢ: xx xy xz yy yz zz
+    const Scalar noise = (n.x() * n.x() * sum_cov(0) + Scalar(2) * n.x() * n.y() * sum_cov(1) +
+                          Scalar(2) * n.x() * n.z() * sum_cov(2) + n.y() * n.y() * sum_cov(3) +
+                          Scalar(2) * n.y() * n.z() * sum_cov(4) + n.z() * n.z() * sum_cov(5)) /
+                         n_pts;
+    if (!(noise > Scalar(0))) return Coplanarity::kResidual;
+    const Scalar t = h * h / (noise / n_pts + plane.signedDistanceVariance(m)) + n.dot(acc.scatter() * n) / noise;
+    const auto dof = static_cast<int>(std::min<std::uint64_t>(acc.size(), 1u << 30));
+    const Scalar limit = static_cast<Scalar>(chiSquareQuantile(settings_.coplanarity_confidence, dof));
+    return std::isfinite(t) && t < limit ? Coplanarity::kYes : Coplanarity::kResidual;
+  }
+
+  /// Eq. 9 at a common anchor (the midpoint) and main axis, with the physical guards.
+  /// γ is invariant to the common anchor (re-anchoring maps both parameter vectors and both
+  /// covariances by the same J), so the midpoint is only a well-conditioned choice.
+  Coplanarity coplanar(const Plane<Scalar>& p1, const Plane<Scalar>& p2) const {
+    const Vector3 n1 = p1.normal(), n2 = p2.normal();
+    const Scalar cosang = std::abs(n1.dot(n2));
+    if (!(cosang >= std::cos(settings_.max_normal_angle_rad))) return Coplanarity::kAngle;
+    // Offset guard, evaluated where it is well conditioned: a small voxel plane extrapolated to a
+    // father's anchor metres away is off by slope error × distance, so take the smaller of the two
+    // anchor-to-other-plane distances (for a voxel and a father: the voxel's anchor to the father).
+    const Scalar offset =
+        std::min(std::abs(p1.signedDistance(p2.anchor())), std::abs(p2.signedDistance(p1.anchor())));
+    if (!(offset <= settings_.max_offset_m)) return Coplanarity::kOffset;
+    const Vector3 mid = Scalar(0.5) * (p1.anchor() + p2.anchor());
+    const Plane<Scalar> a = p1.reanchored(mid);
+    const auto b_axis = p2.withMainAxis(p1.mainAxis());
+    if (!b_axis) return Coplanarity::kChi2;
+    const Plane<Scalar> b = b_axis->reanchored(mid);
+    const Vector3 d = a.params() - b.params();
+    const Matrix3 S = a.covariance() + b.covariance();
+    const Eigen::FullPivLU<Matrix3> lu(S);
+    if (!lu.isInvertible()) return Coplanarity::kChi2;
+    const Scalar gamma = d.dot(lu.solve(d));
+    return std::isfinite(gamma) && gamma < coplanarity_chi2_ ? Coplanarity::kYes : Coplanarity::kChi2;
+  }
+
+  /// Unites the trees of roots ra and rb and fuses their planes into the winner; frees the loser's
+  /// payload (kids hold no plane, covariance or moments).
+  void fuse(std::uint32_t ra, std::uint32_t rb) {
+    const std::uint32_t winner = forest_.unite(ra, rb);
+    const std::uint32_t loser = winner == ra ? rb : ra;
+    Payload& w = *voxels_[winner].payload;
+    Payload& l = *voxels_[loser].payload;
+    const Plane<Scalar> pw = w.plane, plo = l.plane;
+    const bool acc_merged = w.acc.merge(l.acc);
+    switch (settings_.fusion) {
+      case FusionMode::kExact: {
+        const auto fit = acc_merged ? w.acc.fit(settings_.fit) : std::nullopt;
+        if (fit) {
+          w.plane = fit->plane;
+          w.reliable = extentReliable(fit->eigenvalues);
+        }
+        break;
+      }
+      case FusionMode::kInformation:
+      case FusionMode::kTrace: {
+        const auto fused = fuseParametric(pw, plo, Scalar(w.acc.size()), Scalar(l.acc.size()));
+        if (fused) w.plane = *fused;
+        Eigen::SelfAdjointEigenSolver<Matrix3> es;
+        es.computeDirect(w.acc.pointCovariance(), Eigen::EigenvaluesOnly);
+        w.reliable = w.reliable || l.reliable || extentReliable(es.eigenvalues());
+        break;
+      }
+    }
+    voxels_[loser].payload.reset();
+  }
+
+  std::optional<Plane<Scalar>> fuseParametric(const Plane<Scalar>& p1, const Plane<Scalar>& p2, Scalar n1,
+                                              Scalar n2) const {
+    const Vector3 c = (n1 * p1.anchor() + n2 * p2.anchor()) / (n1 + n2);
+    const Plane<Scalar> a = p1.reanchored(c);
+    const auto b_axis = p2.withMainAxis(p1.mainAxis());
+    if (!b_axis) return std::nullopt;
+    const Plane<Scalar> b = b_axis->reanchored(c);
+    if (settings_.fusion == FusionMode::kInformation) {
+      const Eigen::FullPivLU<Matrix3> la(a.covariance()), lb(b.covariance());
+      if (!la.isInvertible() || !lb.isInvertible()) return std::nullopt;
+      const Matrix3 ia = la.inverse(), ib = lb.inverse();
+      const Eigen::FullPivLU<Matrix3> ls(ia + ib);
+      if (!ls.isInvertible()) return std::nullopt;
+      const Matrix3 cov = ls.inverse();
+      const Vector3 x = cov * (ia * a.params() + ib * b.params());
+      return Plane<Scalar>(a.mainAxis(), c, x, Scalar(0.5) * (cov + cov.transpose()));
+    }
+    // Eq. 10–11: trace weighting.
+    const Scalar ta = a.covariance().trace(), tb = b.covariance().trace();
+    if (!(ta + tb > Scalar(0))) return std::nullopt;
+    const Scalar wa = tb / (ta + tb), wb = ta / (ta + tb);
+    return Plane<Scalar>(a.mainAxis(), c, wa * a.params() + wb * b.params(),
+                         wa * wa * a.covariance() + wb * wb * b.covariance());
+  }
+
+  Settings settings_;
+  Scalar coplanarity_chi2_ = Scalar(16.266);  // χ²₃ quantile of settings_.coplanarity_confidence
+  std::unordered_map<VoxelKey, std::uint32_t, VoxelKeyHash> table_;
+  std::vector<Voxel> voxels_;  // id = forest node id
+  PlaneForest forest_;
+  std::vector<std::uint32_t> newly_converged_;
+};
+
+using VoxelMapf = VoxelMap<float>;
+using VoxelMapd = VoxelMap<double>;
+
+}  // namespace vmpp

@@ -1,0 +1,324 @@
+// VoxelMap: life cycle, merging scenes (floor, walls + 5 cm step, 45° roof), fusion-mode accuracy,
+// settings validation and bad input.
+#include <catch2/catch.hpp>
+
+#include <algorithm>
+#include <functional>
+#include <map>
+#include <set>
+#include <vector>
+
+#include <vmpp/map/voxel_map.hpp>
+
+#include "support/test_support.hpp"
+
+using vmpp::VoxelMapd;
+
+namespace {
+
+constexpr double kSigma = 0.02;  // 2 cm isotropic point noise
+
+struct Scene {
+  std::vector<Eigen::Vector3d> p;
+  std::vector<Eigen::Matrix3d> cov;
+  std::vector<int> surface;  // which surface each point was drawn from
+};
+
+/// Adds `count` points uniformly on the parallelogram origin + s·e1 + t·e2 (s, t in [0, 1)) with
+/// isotropic noise σ = 2 cm.
+void addSurface(Scene& sc, std::mt19937_64& rng, int id, const Eigen::Vector3d& origin, const Eigen::Vector3d& e1,
+                const Eigen::Vector3d& e2, int count) {
+  for (int i = 0; i < count; ++i) {
+    const Eigen::Vector3d p = origin + vmpp_test::uniform(rng, 0, 1) * e1 + vmpp_test::uniform(rng, 0, 1) * e2 +
+                              kSigma * vmpp_test::gaussVec(rng);
+    sc.p.push_back(p);
+    sc.cov.push_back(kSigma * kSigma * Eigen::Matrix3d::Identity());
+    sc.surface.push_back(id);
+  }
+}
+
+/// Inserts the scene in shuffled batches of ~10k points, like consecutive scans; returns the sums.
+vmpp::InsertResult insertInBatches(VoxelMapd& map, const Scene& sc, std::mt19937_64& rng) {
+  vmpp::InsertResult total;
+  std::vector<std::size_t> order(sc.p.size());
+  for (std::size_t i = 0; i < order.size(); ++i) order[i] = i;
+  std::shuffle(order.begin(), order.end(), rng);
+  for (std::size_t start = 0; start < order.size(); start += 10000) {
+    std::vector<Eigen::Vector3d> p;
+    std::vector<Eigen::Matrix3d> c;
+    for (std::size_t i = start; i < std::min(order.size(), start + 10000); ++i) {
+      p.push_back(sc.p[order[i]]);
+      c.push_back(sc.cov[order[i]]);
+    }
+    const auto res = map.insert(p, c);
+    REQUIRE(res.accepted == p.size());
+    total.accepted += res.accepted;
+    total.newly_converged += res.newly_converged;
+    total.merges += res.merges;
+    total.merge_rejected_angle += res.merge_rejected_angle;
+    total.merge_rejected_offset += res.merge_rejected_offset;
+    total.merge_rejected_chi2 += res.merge_rejected_chi2;
+    total.merge_rejected_residual += res.merge_rejected_residual;
+    total.merge_skipped_unreliable += res.merge_skipped_unreliable;
+  }
+  return total;
+}
+
+std::string rejections(const vmpp::InsertResult& r) {
+  return "merges " + std::to_string(r.merges) + ", rejected by angle " + std::to_string(r.merge_rejected_angle) +
+         ", by offset " + std::to_string(r.merge_rejected_offset) + ", by chi2 " + std::to_string(r.merge_rejected_chi2) +
+         ", by residual " + std::to_string(r.merge_rejected_residual) + ", unreliable pairs skipped " +
+         std::to_string(r.merge_skipped_unreliable);
+}
+
+/// Fathers of the converged voxels whose centre lies on surface `pred`.
+std::set<std::uint32_t> fathersWhere(const VoxelMapd& map, const std::function<bool(const Eigen::Vector3d&)>& pred) {
+  std::set<std::uint32_t> f;
+  map.forEachConvergedVoxel([&](std::uint32_t, const vmpp::VoxelKey& key, std::uint32_t father) {
+    if (pred(key.centre<double>(map.settings().voxel_size_m))) f.insert(father);
+  });
+  return f;
+}
+
+}  // namespace
+
+TEST_CASE("a 20 m x 20 m floor ends as one father", "[voxel_map][scene]") {
+  auto rng = vmpp_test::makeRng(71);
+  Scene sc;
+  // z = 0.1 m: 5σ from the voxel boundary at z = 0 (see the note in the README on boundary layers).
+  addSurface(sc, rng, 0, Eigen::Vector3d(0, 0, 0.1), Eigen::Vector3d(20, 0, 0), Eigen::Vector3d(0, 20, 0), 160000);
+  VoxelMapd map;
+  const auto ins = insertInBatches(map, sc, rng);
+  const auto st = map.stats();
+  std::map<std::uint32_t, std::uint32_t> sizes;
+  map.forEachFather([&](std::uint32_t id, const vmpp::Planed&, std::uint32_t kids) { sizes[id] = kids + 1; });
+  std::uint32_t largest = 0;
+  for (const auto& [id, n] : sizes) largest = std::max(largest, n);
+  INFO("voxels " << st.voxels << ", converged " << st.converged << ", fathers " << st.fathers << ", kids " << st.kids
+                 << ", largest father " << largest << " voxels; " << rejections(ins));
+  CHECK(st.converged > 1500);  // 1600 voxels of ~100 points each
+  // Each voxel meets eq. 9 essentially once, at 99.9% confidence: ~0.1% of true coplanar voxels are
+  // expected to stay apart (the message above gives how many and the rejection reasons).
+  CHECK(largest >= 0.995 * double(st.converged));
+  CHECK(st.fathers <= 1 + st.converged / 500);
+}
+
+TEST_CASE("floor, two walls and a 5 cm step stay apart", "[voxel_map][scene]") {
+  auto rng = vmpp_test::makeRng(72);
+  Scene sc;
+  // Floor at z = 0.1 except a 4 m x 4 m platform 5 cm higher.
+  addSurface(sc, rng, 0, Eigen::Vector3d(0, 0, 0.1), Eigen::Vector3d(12, 0, 0), Eigen::Vector3d(0, 16, 0), 77000);
+  addSurface(sc, rng, 0, Eigen::Vector3d(12, 0, 0.1), Eigen::Vector3d(4, 0, 0), Eigen::Vector3d(0, 8, 0), 12800);
+  addSurface(sc, rng, 0, Eigen::Vector3d(12, 12, 0.1), Eigen::Vector3d(4, 0, 0), Eigen::Vector3d(0, 4, 0), 6400);
+  addSurface(sc, rng, 1, Eigen::Vector3d(12, 8, 0.15), Eigen::Vector3d(4, 0, 0), Eigen::Vector3d(0, 4, 0), 6400);
+  // Walls x = -0.1 and y = -0.1 (5σ from the voxel boundary), 3 m high.
+  addSurface(sc, rng, 2, Eigen::Vector3d(-0.1, 0, 0.3), Eigen::Vector3d(0, 16, 0), Eigen::Vector3d(0, 0, 3), 20000);
+  addSurface(sc, rng, 3, Eigen::Vector3d(0, -0.1, 0.3), Eigen::Vector3d(16, 0, 0), Eigen::Vector3d(0, 0, 3), 20000);
+  VoxelMapd map;
+  const auto ins = insertInBatches(map, sc, rng);
+  // Voxel centres well inside each surface (away from the step's edges and the corners).
+  const auto floor = fathersWhere(map, [](const Eigen::Vector3d& c) {
+    return c.z() < 0.5 && c.z() > 0 && c.x() > 1 && c.y() > 1 && !(c.x() > 11.5 && c.x() < 16.5 && c.y() > 7.5 && c.y() < 12.5);
+  });
+  const auto step = fathersWhere(map, [](const Eigen::Vector3d& c) {
+    return c.z() < 0.5 && c.z() > 0 && c.x() > 12.5 && c.x() < 15.5 && c.y() > 8.5 && c.y() < 11.5;
+  });
+  const auto wall_x = fathersWhere(map, [](const Eigen::Vector3d& c) { return c.x() < 0 && c.z() > 0.5; });
+  const auto wall_y = fathersWhere(map, [](const Eigen::Vector3d& c) { return c.y() < 0 && c.z() > 0.5; });
+  // Share of the floor's voxels held by its largest father.
+  std::map<std::uint32_t, int> floor_count;
+  int floor_total = 0;
+  map.forEachConvergedVoxel([&](std::uint32_t, const vmpp::VoxelKey& key, std::uint32_t father) {
+    const Eigen::Vector3d c = key.centre<double>(map.settings().voxel_size_m);
+    if (c.z() < 0.5 && c.z() > 0 && c.x() > 1 && c.y() > 1 &&
+        !(c.x() > 11.5 && c.x() < 16.5 && c.y() > 7.5 && c.y() < 12.5)) {
+      ++floor_count[father];
+      ++floor_total;
+    }
+  });
+  int floor_largest = 0;
+  for (const auto& fc : floor_count) floor_largest = std::max(floor_largest, fc.second);
+  INFO("floor voxels " << floor_total << ", in its largest father " << floor_largest);
+  INFO("fathers: floor " << floor.size() << ", step " << step.size() << ", wall x " << wall_x.size() << ", wall y "
+                         << wall_y.size() << "; map fathers " << map.stats().fathers << "; " << rejections(ins));
+  REQUIRE_FALSE(floor.empty());
+  REQUIRE_FALSE(step.empty());
+  REQUIRE_FALSE(wall_x.empty());
+  REQUIRE_FALSE(wall_y.empty());
+  const auto disjoint = [](const std::set<std::uint32_t>& a, const std::set<std::uint32_t>& b) {
+    for (auto x : a)
+      if (b.count(x)) return false;
+    return true;
+  };
+  CHECK(disjoint(floor, step));
+  CHECK(disjoint(floor, wall_x));
+  CHECK(disjoint(floor, wall_y));
+  CHECK(disjoint(wall_x, wall_y));
+  CHECK(floor_largest >= 0.995 * floor_total);  // the floor around the platform is one plane
+  CHECK(floor.size() <= 2);
+  CHECK(step.size() == 1);
+  CHECK(wall_x.size() == 1);
+  CHECK(wall_y.size() == 1);
+}
+
+TEST_CASE("a 45 deg roof on the main-axis boundary merges into one father", "[voxel_map][scene]") {
+  auto rng = vmpp_test::makeRng(73);
+  Scene sc;
+  // z = x + 0.1: the normal (−1, 0, 1)/√2 is exactly between the x and z axes, so voxels pick either.
+  addSurface(sc, rng, 0, Eigen::Vector3d(0, 0, 0.1), Eigen::Vector3d(8, 0, 8), Eigen::Vector3d(0, 8, 0), 150000);
+  VoxelMapd map;
+  const auto ins = insertInBatches(map, sc, rng);
+  int axis_x = 0, axis_z = 0;
+  VoxelMapd nomerge([] {
+    vmpp::VoxelMapSettings<double> s;
+    s.merging = false;
+    return s;
+  }());
+  insertInBatches(nomerge, sc, rng);
+  nomerge.forEachFather([&](std::uint32_t, const vmpp::Planed& p, std::uint32_t) {
+    (p.mainAxis() == vmpp::Axis::X ? axis_x : axis_z) += p.mainAxis() != vmpp::Axis::Y;
+  });
+  const auto st = map.stats();
+  std::uint32_t largest = 0;
+  map.forEachFather([&](std::uint32_t, const vmpp::Planed&, std::uint32_t kids) { largest = std::max(largest, kids + 1); });
+  INFO("voxel main axes without merging: x " << axis_x << ", z " << axis_z << "; converged " << st.converged
+                                              << ", fathers " << st.fathers << ", largest " << largest << "; "
+                                              << rejections(ins));
+  CHECK(axis_x > 50);  // the scene really straddles the boundary
+  CHECK(axis_z > 50);
+  CHECK(st.fathers == 1);
+}
+
+TEST_CASE("fusion modes on the floor: fathers beat kids by 3x, errors and NEES reported", "[voxel_map][accuracy]") {
+  auto rng = vmpp_test::makeRng(74);
+  Scene sc;
+  const Eigen::Vector3d n_true(0, 0, 1);
+  const double d_true = -0.1;
+  addSurface(sc, rng, 0, Eigen::Vector3d(0, 0, 0.1), Eigen::Vector3d(10, 0, 0), Eigen::Vector3d(0, 10, 0), 40000);
+  const auto errors = [&](const vmpp::Planed& p, double& ang, double& off, double& nees) {
+    ang = std::acos(std::min(1.0, std::abs(p.normal().dot(n_true))));
+    // Offset error at the plane's own anchor (where it was estimated).
+    const auto t = vmpp::Planed::fromHessian(n_true, d_true, p.anchor(), nullptr, p.mainAxis());
+    off = std::abs(p.delta() - t->delta()) / p.omega().norm();
+    const Eigen::Vector3d e = p.params() - t->params();
+    nees = e.dot(p.covariance().ldlt().solve(e));
+  };
+  // Kids: every voxel's own plane (merging off).
+  vmpp::VoxelMapSettings<double> off_settings;
+  off_settings.merging = false;
+  VoxelMapd kids_map(off_settings);
+  auto rng_kids = vmpp_test::makeRng(75);
+  insertInBatches(kids_map, sc, rng_kids);
+  std::vector<double> kid_ang, kid_off;
+  kids_map.forEachFather([&](std::uint32_t, const vmpp::Planed& p, std::uint32_t) {
+    double a, o, ne;
+    errors(p, a, o, ne);
+    kid_ang.push_back(a);
+    kid_off.push_back(o);
+  });
+  REQUIRE(kid_ang.size() > 300);
+  std::nth_element(kid_ang.begin(), kid_ang.begin() + long(kid_ang.size() / 2), kid_ang.end());
+  std::nth_element(kid_off.begin(), kid_off.begin() + long(kid_off.size() / 2), kid_off.end());
+  const double med_ang = kid_ang[kid_ang.size() / 2], med_off = kid_off[kid_off.size() / 2];
+
+  std::map<vmpp::FusionMode, double> ang_by_mode;
+  for (const auto mode : {vmpp::FusionMode::kExact, vmpp::FusionMode::kInformation, vmpp::FusionMode::kTrace}) {
+    vmpp::VoxelMapSettings<double> s;
+    s.fusion = mode;
+    VoxelMapd map(s);
+    auto rng_mode = vmpp_test::makeRng(75);
+    insertInBatches(map, sc, rng_mode);
+    const vmpp::Planed* largest = nullptr;
+    std::uint32_t largest_kids = 0;
+    map.forEachFather([&](std::uint32_t, const vmpp::Planed& p, std::uint32_t kids) {
+      if (!largest || kids > largest_kids) {
+        largest = &p;
+        largest_kids = kids;
+      }
+    });
+    REQUIRE(largest != nullptr);
+    double a, o, ne;
+    errors(*largest, a, o, ne);
+    ang_by_mode[mode] = a;
+    const char* name = mode == vmpp::FusionMode::kExact ? "exact" : mode == vmpp::FusionMode::kInformation ? "information" : "trace";
+    WARN("fusion " << name << ": father of " << largest_kids + 1 << " voxels, angle error " << a * 1e3
+                   << " mrad, offset error " << o * 1e3 << " mm, NEES " << ne << " (median kid: " << med_ang * 1e3
+                   << " mrad, " << med_off * 1e3 << " mm)");
+    CHECK(largest_kids + 1 > 300);
+    CHECK(a * 3.0 <= med_ang);
+    CHECK(o * 3.0 <= med_off);
+  }
+}
+
+TEST_CASE("voxel life cycle: collect, fit, converge, freeze; non-planar voxels hold no plane", "[voxel_map]") {
+  VoxelMapd map;
+  auto rng = vmpp_test::makeRng(76);
+  const Eigen::Matrix3d cov = kSigma * kSigma * Eigen::Matrix3d::Identity();
+  // A planar voxel: points on z = 0.25 inside voxel (0, 0, 0).
+  std::vector<Eigen::Vector3d> pts;
+  for (int i = 0; i < 4; ++i) pts.emplace_back(vmpp_test::uniform(rng, 0.05, 0.45), vmpp_test::uniform(rng, 0.05, 0.45), 0.25);
+  map.insert(pts, std::vector<Eigen::Matrix3d>(pts.size(), cov));
+  CHECK_FALSE(map.lookup(Eigen::Vector3d(0.2, 0.2, 0.25)).has_value());  // 4 < points_to_first_fit
+  pts.clear();
+  for (int i = 0; i < 20; ++i) pts.emplace_back(vmpp_test::uniform(rng, 0.05, 0.45), vmpp_test::uniform(rng, 0.05, 0.45), 0.25);
+  map.insert(pts, std::vector<Eigen::Matrix3d>(pts.size(), cov));
+  auto m = map.lookup(Eigen::Vector3d(0.2, 0.2, 0.25));
+  REQUIRE(m.has_value());
+  CHECK_FALSE(m->converged);
+  CHECK(map.stats().points_held == 24);
+  pts.clear();
+  for (int i = 0; i < 40; ++i) pts.emplace_back(vmpp_test::uniform(rng, 0.05, 0.45), vmpp_test::uniform(rng, 0.05, 0.45), 0.25);
+  const auto res = map.insert(pts, std::vector<Eigen::Matrix3d>(pts.size(), cov));
+  CHECK(res.newly_converged == 1);
+  m = map.lookup(Eigen::Vector3d(0.2, 0.2, 0.25));
+  REQUIRE(m.has_value());
+  CHECK(m->converged);
+  const Eigen::Vector3d frozen = m->plane->params();
+  // Further points (even off-plane ones) leave a converged voxel unchanged.
+  map.insert({Eigen::Vector3d(0.2, 0.2, 0.4)}, {cov});
+  CHECK(map.lookup(Eigen::Vector3d(0.2, 0.2, 0.25))->plane->params() == frozen);
+
+  // A volumetric voxel: uniform in the cube (λ_min ≈ 0.021 m² > 0.0025).
+  pts.clear();
+  for (int i = 0; i < 60; ++i)
+    pts.emplace_back(vmpp_test::uniform(rng, 2.0, 2.5), vmpp_test::uniform(rng, 2.0, 2.5), vmpp_test::uniform(rng, 2.0, 2.5));
+  map.insert(pts, std::vector<Eigen::Matrix3d>(pts.size(), cov));
+  CHECK_FALSE(map.lookup(Eigen::Vector3d(2.2, 2.2, 2.2)).has_value());
+  const auto st = map.stats();
+  CHECK(st.voxels == 2);
+  CHECK(st.converged == 1);
+  CHECK(st.points_held == 50);  // froze at 50 (later points ignored); the non-planar voxel released its own
+}
+
+TEST_CASE("voxel map settings are validated and bad points are counted, not stored", "[voxel_map][bad_input]") {
+  vmpp::VoxelMapSettings<double> s;
+  s.voxel_size_m = 0;
+  CHECK_THROWS_WITH(VoxelMapd(s), Catch::Contains("voxel_size_m"));
+  s = {};
+  s.points_to_converge = 2;
+  CHECK_THROWS_WITH(VoxelMapd(s), Catch::Contains("points_to_converge"));
+  s = {};
+  s.merge_neighbourhood = 7;
+  CHECK_THROWS_WITH(VoxelMapd(s), Catch::Contains("merge_neighbourhood"));
+  s = {};
+  s.coplanarity_confidence = 1.0;
+  CHECK_THROWS_WITH(VoxelMapd(s), Catch::Contains("coplanarity_confidence"));
+  s.coplanarity_confidence = std::nan("");
+  CHECK_THROWS_WITH(VoxelMapd(s), Catch::Contains("coplanarity_confidence"));
+  s = {};
+  s.fit.min_points = 1;
+  CHECK_THROWS_WITH(VoxelMapd(s), Catch::Contains("min_points"));
+
+  VoxelMapd map;
+  const Eigen::Matrix3d cov = 1e-4 * Eigen::Matrix3d::Identity();
+  Eigen::Matrix3d neg = cov;
+  neg(2, 2) = -1;
+  const auto res = map.insert({Eigen::Vector3d(std::nan(""), 0, 0), Eigen::Vector3d(1e12, 0, 0), Eigen::Vector3d(1, 1, 1),
+                               Eigen::Vector3d(2, 2, 2)},
+                              {cov, cov, cov, neg});
+  CHECK(res.accepted == 1);
+  CHECK(res.rejected_invalid == 2);
+  CHECK(res.rejected_range == 1);
+  CHECK(map.stats().voxels == 1);  // the rejected points created no voxel
+  CHECK_THROWS_WITH(map.insert({Eigen::Vector3d(1, 1, 1)}, {}), Catch::Contains("covariances"));
+}
