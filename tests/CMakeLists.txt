@@ -1,4 +1,5 @@
 find_package(Catch2 2 REQUIRED)
+find_package(Threads REQUIRED)
 include(Catch)
 
 add_library(vmpp_test_main OBJECT test_main.cpp)
@@ -10,7 +11,7 @@ set(VMPP_SHARED_DATA_DIR "${PROJECT_SOURCE_DIR}/../shared/data" CACHE PATH "Fold
 function(vmpp_add_test name)
   add_executable(${name} ${ARGN} $<TARGET_OBJECTS:vmpp_test_main>)
   target_include_directories(${name} PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
-  target_link_libraries(${name} PRIVATE vmpp::vmpp Catch2::Catch2 vmpp_project_warnings)
+  target_link_libraries(${name} PRIVATE vmpp::vmpp Catch2::Catch2 Threads::Threads vmpp_project_warnings)
   target_compile_definitions(${name} PRIVATE VMPP_SHARED_DATA_DIR="${VMPP_SHARED_DATA_DIR}")
   catch_discover_tests(${name} TEST_PREFIX "${name}: ")
 endfunction()

@@ -6,6 +6,7 @@
 #include <functional>
 #include <map>
 #include <set>
+#include <thread>
 #include <vector>
 
 #include <vmpp/map/voxel_map.hpp>
@@ -321,4 +322,167 @@ TEST_CASE("voxel map settings are validated and bad points are counted, not stor
   CHECK(res.rejected_range == 1);
   CHECK(map.stats().voxels == 1);  // the rejected points created no voxel
   CHECK_THROWS_WITH(map.insert({Eigen::Vector3d(1, 1, 1)}, {}), Catch::Contains("covariances"));
+}
+
+namespace {
+/// A PCL-like point type (no PCL involved).
+struct PointXYZI {
+  float x, y, z, intensity;
+};
+/// A user's own cloud container, reached through a PointCloudTraits specialisation.
+struct MyCloud {
+  std::vector<double> xyz;  // packed x y z x y z …
+};
+}  // namespace
+
+template <>
+struct vmpp::PointCloudTraits<MyCloud> {
+  static std::size_t size(const MyCloud& c) { return c.xyz.size() / 3; }
+  template <typename Scalar>
+  static vmpp::Vec3<Scalar> point(const MyCloud& c, std::size_t i) {
+    return vmpp::Vec3<Scalar>(Scalar(c.xyz[3 * i]), Scalar(c.xyz[3 * i + 1]), Scalar(c.xyz[3 * i + 2]));
+  }
+};
+
+namespace {
+/// A planar voxel's worth of points on z = 0.25, as the reference every container must reproduce.
+std::vector<Eigen::Vector3d> floorPoints(int n, std::uint64_t seed) {
+  auto rng = vmpp_test::makeRng(seed);
+  std::vector<Eigen::Vector3d> pts;
+  for (int i = 0; i < n; ++i)
+    pts.emplace_back(vmpp_test::uniform(rng, 0, 2), vmpp_test::uniform(rng, 0, 2), 0.25 + 0.01 * vmpp_test::gauss(rng));
+  return pts;
+}
+
+template <typename Map>
+std::vector<Eigen::Vector3d> planeParams(const Map& map) {
+  std::vector<Eigen::Vector3d> out;
+  map.forEachFather([&](std::uint32_t, const auto& p, std::uint32_t) { out.push_back(p.params().template cast<double>()); });
+  return out;
+}
+}  // namespace
+
+TEMPLATE_TEST_CASE("every point container gives the same map", "[voxel_map][traits]", float, double) {
+  using S = TestType;
+  const auto ref = floorPoints(2000, 81);
+  const std::vector<Eigen::Matrix<S, 3, 3>> cov(ref.size(), S(1e-4) * Eigen::Matrix<S, 3, 3>::Identity());
+  vmpp::VoxelMap<S> a, b, c, d, e;
+  std::vector<vmpp::Vec3<S>> as_vec;
+  Eigen::Matrix<S, 3, Eigen::Dynamic> as_mat(3, static_cast<Eigen::Index>(ref.size()));
+  std::vector<PointXYZI> as_pcl;
+  MyCloud mine;
+  std::vector<Eigen::Vector3f> as_float_vec;
+  for (std::size_t i = 0; i < ref.size(); ++i) {
+    as_vec.push_back(ref[i].cast<S>());
+    as_mat.col(static_cast<Eigen::Index>(i)) = ref[i].cast<S>();
+    as_pcl.push_back({float(ref[i].x()), float(ref[i].y()), float(ref[i].z()), 1.0f});
+    mine.xyz.insert(mine.xyz.end(), {ref[i].x(), ref[i].y(), ref[i].z()});
+    as_float_vec.push_back(ref[i].cast<float>());
+  }
+  const auto ra = a.insert(as_vec, cov);
+  b.insert(as_mat, cov);
+  c.insert(mine, cov);
+  const std::vector<Eigen::Matrix3d> cov_d(ref.size(), 1e-4 * Eigen::Matrix3d::Identity());
+  d.insert(as_pcl, cov_d);  // float points, double covariances
+  e.insert(as_float_vec, cov_d);
+  CHECK(ra.accepted == ref.size());
+  REQUIRE(a.stats().converged > 0);
+  const auto pa = planeParams(a);
+  CHECK(planeParams(b) == pa);
+  CHECK(planeParams(c) == pa);
+  // Through float points the maps agree to float precision.
+  const auto pd = planeParams(d), pe = planeParams(e);
+  REQUIRE(pd.size() == pa.size());
+  REQUIRE(pe.size() == pa.size());
+  for (std::size_t i = 0; i < pa.size(); ++i) {
+    CHECK((pd[i] - pa[i]).norm() < 1e-3);
+    CHECK((pe[i] - pa[i]).norm() < 1e-3);
+  }
+}
+
+TEST_CASE("inserting body points with a pose equals inserting the transformed world points", "[voxel_map]") {
+  auto rng = vmpp_test::makeRng(82);
+  Eigen::Isometry3d T_world_body = Eigen::Isometry3d::Identity();
+  T_world_body.linear() = vmpp_test::randomRotation(rng);
+  T_world_body.translation() = Eigen::Vector3d(3, -4, 1);
+  const vmpp::PointNoiseModeld noise;
+  const Eigen::Matrix<double, 6, 6> cov_pose = vmpp_test::randomSpd<6>(rng, 1e-8, 1e-6);
+  std::vector<Eigen::Vector3d> body, world;
+  std::vector<Eigen::Matrix3d> cov_world;
+  for (const auto& p : floorPoints(3000, 83)) {
+    const Eigen::Vector3d pb = T_world_body.inverse() * p;
+    body.push_back(pb);
+    world.push_back(T_world_body * pb);
+    cov_world.push_back(noise.worldCovariance(T_world_body.linear(), pb, cov_pose));
+  }
+  VoxelMapd via_body, via_world;
+  const auto rb = via_body.insert(body, T_world_body, noise, cov_pose);
+  via_world.insert(world, cov_world);
+  CHECK(rb.accepted == body.size());
+  // T·(T⁻¹p) and the map's R·p + t round differently: equal to 1e-9.
+  const auto pb = planeParams(via_body), pw = planeParams(via_world);
+  REQUIRE(pb.size() == pw.size());
+  REQUIRE_FALSE(pb.empty());
+  for (std::size_t i = 0; i < pb.size(); ++i) CHECK((pb[i] - pw[i]).norm() < 1e-9);
+  CHECK(via_body.stats().converged == via_world.stats().converged);
+}
+
+TEST_CASE("memory: kids hold no plane record, merging holds fewer bytes per converged voxel", "[voxel_map][memory]") {
+  auto rng = vmpp_test::makeRng(84);
+  Scene sc;
+  addSurface(sc, rng, 0, Eigen::Vector3d(0, 0, 0.1), Eigen::Vector3d(10, 0, 0), Eigen::Vector3d(0, 10, 0), 40000);
+  vmpp::VoxelMapSettings<double> off;
+  off.merging = false;
+  VoxelMapd merged, unmerged(off);
+  auto r1 = vmpp_test::makeRng(85), r2 = vmpp_test::makeRng(85);
+  insertInBatches(merged, sc, r1);
+  insertInBatches(unmerged, sc, r2);
+  const auto sm = merged.stats(), su = unmerged.stats();
+  const double per_m = double(sm.bytes_held) / double(sm.converged), per_u = double(su.bytes_held) / double(su.converged);
+  WARN("floor 10 m x 10 m, 40k points: merging on " << sm.bytes_held << " B (" << per_m << " B per converged voxel, "
+                                                    << sm.plane_records << " plane records), off " << su.bytes_held
+                                                    << " B (" << per_u << " B per converged voxel, " << su.plane_records
+                                                    << " plane records)");
+  // Only fathers and still-collecting voxels hold a record; every kid released its own.
+  CHECK(sm.plane_records == sm.fathers + sm.collecting);
+  CHECK(sm.plane_records < su.plane_records);
+  CHECK(su.plane_records >= su.converged);
+  CHECK(sm.kids > 0);
+  CHECK(per_m < 0.5 * per_u);
+
+  // Moving a map keeps its contents and its byte count.
+  const auto params = planeParams(merged);
+  VoxelMapd moved(std::move(merged));
+  CHECK(planeParams(moved) == params);
+  CHECK(moved.stats().bytes_held == sm.bytes_held);
+  VoxelMapd assigned;
+  assigned = std::move(moved);
+  CHECK(planeParams(assigned) == params);
+  CHECK(assigned.stats().bytes_held == sm.bytes_held);
+}
+
+TEST_CASE("const queries from several threads equal serial queries", "[voxel_map][threads]") {
+  auto rng = vmpp_test::makeRng(86);
+  Scene sc;
+  addSurface(sc, rng, 0, Eigen::Vector3d(0, 0, 0.1), Eigen::Vector3d(6, 0, 0), Eigen::Vector3d(0, 6, 0), 20000);
+  VoxelMapd map;
+  insertInBatches(map, sc, rng);
+  std::vector<Eigen::Vector3d> queries;
+  for (int i = 0; i < 20000; ++i) queries.emplace_back(vmpp_test::uniform(rng, -1, 7), vmpp_test::uniform(rng, -1, 7), 0.1);
+  std::vector<std::int64_t> serial(queries.size()), parallel(queries.size());
+  for (std::size_t i = 0; i < queries.size(); ++i) {
+    const auto f = map.fatherOf(queries[i]);
+    serial[i] = f ? std::int64_t(*f) : -1;
+  }
+  std::vector<std::thread> threads;
+  for (int t = 0; t < 4; ++t)
+    threads.emplace_back([&, t] {
+      for (std::size_t i = std::size_t(t); i < queries.size(); i += 4) {
+        const auto f = map.fatherOf(queries[i]);
+        parallel[i] = f ? std::int64_t(*f) : -1;
+      }
+    });
+  for (auto& th : threads) th.join();
+  CHECK(parallel == serial);
+  CHECK(std::count(serial.begin(), serial.end(), -1) < std::int64_t(queries.size() / 2));
 }

@@ -15,13 +15,17 @@
 
 #include <Eigen/Core>
 #include <Eigen/Eigenvalues>
+#include <Eigen/Geometry>
 #include <Eigen/LU>
 
 #include "vmpp/core/chi_square.hpp"
 #include "vmpp/core/plane.hpp"
 #include "vmpp/core/plane_accumulator.hpp"
+#include "vmpp/core/point_noise_model.hpp"
 #include "vmpp/core/types.hpp"
+#include "vmpp/map/counting_allocator.hpp"
 #include "vmpp/map/plane_forest.hpp"
+#include "vmpp/map/point_cloud_traits.hpp"
 #include "vmpp/map/voxel_key.hpp"
 
 namespace vmpp {
@@ -118,12 +122,17 @@ struct InsertResult {
 /// Counts of the map, and the bytes its containers hold.
 struct VoxelMapStats {
   std::size_t voxels = 0;         ///< voxels in the table
+  std::size_t collecting = 0;     ///< voxels still collecting points (not converged, not given up)
   std::size_t planar_voxels = 0;  ///< voxels that have a plane (own or their father's)
   std::size_t converged = 0;      ///< converged planar voxels (members of the forest's trees)
   std::size_t fathers = 0;        ///< roots among converged planar voxels (singletons included)
   std::size_t kids = 0;           ///< converged planar voxels that are not roots
   std::size_t points_held = 0;    ///< points summarised in live accumulators (no point is stored)
-  std::size_t bytes_held = 0;     ///< table, voxel records, forest and payloads (capacities)
+  std::size_t plane_records = 0;  ///< voxels holding a plane + covariance + moments record: collecting
+                                  ///< voxels and fathers; kids and non-planar voxels hold none
+  /// Bytes requested from the allocator by the hash table (counted by its allocator), the voxel,
+  /// forest and work vectors (capacities) and the plane records; allocator overhead not included.
+  std::size_t bytes_held = 0;
 };
 
 /// A plane found for a query point.
@@ -147,9 +156,32 @@ class VoxelMap {
   using Settings = VoxelMapSettings<Scalar>;
 
   /// Throws std::invalid_argument naming the first invalid field.
-  explicit VoxelMap(const Settings& settings = Settings()) : settings_(settings) {
+  explicit VoxelMap(const Settings& settings = Settings())
+      : settings_(settings),
+        table_bytes_(std::make_unique<std::size_t>(0)),
+        table_(0, VoxelKeyHash(), std::equal_to<VoxelKey>(), TableAllocator(table_bytes_.get())) {
     settings_.validate();
     coplanarity_chi2_ = static_cast<Scalar>(chiSquareQuantile(settings_.coplanarity_confidence, 3));
+  }
+  VoxelMap(VoxelMap&&) noexcept = default;
+  VoxelMap& operator=(VoxelMap&& other) noexcept {
+    if (this != &other) {
+      VoxelMap tmp(std::move(other));
+      swap(tmp);
+    }
+    return *this;
+  }
+  VoxelMap(const VoxelMap&) = delete;
+  VoxelMap& operator=(const VoxelMap&) = delete;
+
+  void swap(VoxelMap& other) noexcept {
+    std::swap(settings_, other.settings_);
+    std::swap(coplanarity_chi2_, other.coplanarity_chi2_);
+    table_bytes_.swap(other.table_bytes_);
+    table_.swap(other.table_);  // allocators (and so counters) travel with the tables
+    voxels_.swap(other.voxels_);
+    std::swap(forest_, other.forest_);
+    newly_converged_.swap(other.newly_converged_);
   }
 
   const Settings& settings() const noexcept { return settings_; }
@@ -157,14 +189,43 @@ class VoxelMap {
   /// Inserts world points with their world covariances (m²). Sizes must match (std::invalid_argument
   /// otherwise). Points are accepted or counted as rejected; the map stays consistent either way.
   InsertResult insert(const std::vector<Vector3>& p_world, const std::vector<Matrix3>& cov_world) {
-    if (p_world.size() != cov_world.size())
-      throw std::invalid_argument("vmpp::VoxelMap::insert: " + std::to_string(p_world.size()) + " points but " +
+    return insert<std::vector<Vector3>, Scalar>(p_world, cov_world);
+  }
+
+  /// Same for any point container with a PointCloudTraits specialisation (float or double points
+  /// and covariances).
+  template <typename Cloud, typename CovScalar>
+  InsertResult insert(const Cloud& points_world, const std::vector<Mat3<CovScalar>>& cov_world) {
+    using Traits = PointCloudTraits<Cloud>;
+    const std::size_t n = Traits::size(points_world);
+    if (n != cov_world.size())
+      throw std::invalid_argument("vmpp::VoxelMap::insert: " + std::to_string(n) + " points but " +
                                   std::to_string(cov_world.size()) + " covariances");
     InsertResult res;
     newly_converged_.clear();
-    for (std::size_t i = 0; i < p_world.size(); ++i) insertOne(p_world[i], cov_world[i], res);
-    res.newly_converged = newly_converged_.size();
-    if (settings_.merging) mergeNewlyConverged(res);
+    for (std::size_t i = 0; i < n; ++i)
+      insertOne(Traits::template point<Scalar>(points_world, i), cov_world[i].template cast<Scalar>(), res);
+    finishInsert(res);
+    return res;
+  }
+
+  /// Inserts body-frame points: p_world = T_world_body·p_body, with world covariances from the
+  /// noise model and the pose covariance (PointNoiseModel::worldCovariance: right rotation
+  /// perturbation, [δθ δt] order).
+  template <typename Cloud>
+  InsertResult insert(const Cloud& points_body, const Eigen::Transform<Scalar, 3, Eigen::Isometry>& T_world_body,
+                      const PointNoiseModel<Scalar>& noise, const Mat6<Scalar>& cov_pose = Mat6<Scalar>::Zero()) {
+    using Traits = PointCloudTraits<Cloud>;
+    const std::size_t n = Traits::size(points_body);
+    const Matrix3 R = T_world_body.linear();
+    const Vector3 t = T_world_body.translation();
+    InsertResult res;
+    newly_converged_.clear();
+    for (std::size_t i = 0; i < n; ++i) {
+      const Vector3 p_body = Traits::template point<Scalar>(points_body, i);
+      insertOne(Vector3(R * p_body + t), noise.worldCovariance(R, p_body, cov_pose), res);
+    }
+    finishInsert(res);
     return res;
   }
 
@@ -204,20 +265,19 @@ class VoxelMap {
       const Voxel& vx = voxels_[v];
       if (vx.payload) {
         payload_bytes += sizeof(Payload);
+        ++s.plane_records;
         s.points_held += static_cast<std::size_t>(vx.payload->acc.size());
       }
       if (vx.state == State::kConverged) {
         ++s.converged;
         ++s.planar_voxels;
         if (forest_.isRoot(v)) ++s.fathers; else ++s.kids;
-      } else if (vx.state == State::kCollecting && vx.payload && vx.payload->has_plane) {
-        ++s.planar_voxels;
+      } else if (vx.state == State::kCollecting) {
+        ++s.collecting;
+        if (vx.payload && vx.payload->has_plane) ++s.planar_voxels;
       }
     }
-    // unordered_map: bucket array plus one node per element (key, value, next pointer, cached hash).
-    const std::size_t node_bytes = sizeof(void*) + sizeof(std::pair<const VoxelKey, std::uint32_t>) + sizeof(std::size_t);
-    s.bytes_held = table_.bucket_count() * sizeof(void*) + table_.size() * node_bytes +
-                   voxels_.capacity() * sizeof(Voxel) + forest_.bytesHeld() + payload_bytes +
+    s.bytes_held = *table_bytes_ + voxels_.capacity() * sizeof(Voxel) + forest_.bytesHeld() + payload_bytes +
                    newly_converged_.capacity() * sizeof(std::uint32_t);
     return s;
   }
@@ -262,6 +322,11 @@ class VoxelMap {
     State state = State::kCollecting;
     std::unique_ptr<Payload> payload;  // collecting voxels and fathers only
   };
+
+  void finishInsert(InsertResult& res) {
+    res.newly_converged = newly_converged_.size();
+    if (settings_.merging) mergeNewlyConverged(res);
+  }
 
   void insertOne(const Vector3& p, const Matrix3& cov, InsertResult& res) {
     if (!p.allFinite() || !cov.allFinite()) {
@@ -488,9 +553,12 @@ class VoxelMap {
                          wa * wa * a.covariance() + wb * wb * b.covariance());
   }
 
+  using TableAllocator = detail::CountingAllocator<std::pair<const VoxelKey, std::uint32_t>>;
+
   Settings settings_;
   Scalar coplanarity_chi2_ = Scalar(16.266);  // χ²₃ quantile of settings_.coplanarity_confidence
-  std::unordered_map<VoxelKey, std::uint32_t, VoxelKeyHash> table_;
+  std::unique_ptr<std::size_t> table_bytes_;  // bytes held by table_, counted by its allocator
+  std::unordered_map<VoxelKey, std::uint32_t, VoxelKeyHash, std::equal_to<VoxelKey>, TableAllocator> table_;
   std::vector<Voxel> voxels_;  // id = forest node id
   PlaneForest forest_;
   std::vector<std::uint32_t> newly_converged_;
