@@ -12,5 +12,6 @@
 
 #include "vmpp/map/voxel_key.hpp"
 #include "vmpp/map/plane_forest.hpp"
+#include "vmpp/map/voxel_hash_table.hpp"
 #include "vmpp/map/point_cloud_traits.hpp"
 #include "vmpp/map/voxel_map.hpp"

@@ -10,7 +10,6 @@
 #include <optional>
 #include <stdexcept>
 #include <string>
-#include <unordered_map>
 #include <vector>
 
 #include <Eigen/Core>
@@ -23,8 +22,8 @@
 #include "vmpp/core/plane_accumulator.hpp"
 #include "vmpp/core/point_noise_model.hpp"
 #include "vmpp/core/types.hpp"
-#include "vmpp/map/counting_allocator.hpp"
 #include "vmpp/map/plane_forest.hpp"
+#include "vmpp/map/voxel_hash_table.hpp"
 #include "vmpp/map/point_cloud_traits.hpp"
 #include "vmpp/map/voxel_key.hpp"
 
@@ -130,8 +129,8 @@ struct VoxelMapStats {
   std::size_t points_held = 0;    ///< points summarised in live accumulators (no point is stored)
   std::size_t plane_records = 0;  ///< voxels holding a plane + covariance + moments record: collecting
                                   ///< voxels and fathers; kids and non-planar voxels hold none
-  /// Bytes requested from the allocator by the hash table (counted by its allocator), the voxel,
-  /// forest and work vectors (capacities) and the plane records; allocator overhead not included.
+  /// Bytes requested from the allocator by the hash table, the voxel, forest and work vectors
+  /// (capacities) and the plane records; allocator overhead not included.
   std::size_t bytes_held = 0;
 };
 
@@ -156,33 +155,14 @@ class VoxelMap {
   using Settings = VoxelMapSettings<Scalar>;
 
   /// Throws std::invalid_argument naming the first invalid field.
-  explicit VoxelMap(const Settings& settings = Settings())
-      : settings_(settings),
-        table_bytes_(std::make_unique<std::size_t>(0)),
-        table_(0, VoxelKeyHash(), std::equal_to<VoxelKey>(), TableAllocator(table_bytes_.get())) {
+  explicit VoxelMap(const Settings& settings = Settings()) : settings_(settings) {
     settings_.validate();
     coplanarity_chi2_ = static_cast<Scalar>(chiSquareQuantile(settings_.coplanarity_confidence, 3));
   }
   VoxelMap(VoxelMap&&) noexcept = default;
-  VoxelMap& operator=(VoxelMap&& other) noexcept {
-    if (this != &other) {
-      VoxelMap tmp(std::move(other));
-      swap(tmp);
-    }
-    return *this;
-  }
+  VoxelMap& operator=(VoxelMap&&) noexcept = default;
   VoxelMap(const VoxelMap&) = delete;
   VoxelMap& operator=(const VoxelMap&) = delete;
-
-  void swap(VoxelMap& other) noexcept {
-    std::swap(settings_, other.settings_);
-    std::swap(coplanarity_chi2_, other.coplanarity_chi2_);
-    table_bytes_.swap(other.table_bytes_);
-    table_.swap(other.table_);  // allocators (and so counters) travel with the tables
-    voxels_.swap(other.voxels_);
-    std::swap(forest_, other.forest_);
-    newly_converged_.swap(other.newly_converged_);
-  }
 
   const Settings& settings() const noexcept { return settings_; }
 
@@ -237,9 +217,8 @@ class VoxelMap {
   }
 
   std::optional<PlaneMatch<Scalar>> lookup(const VoxelKey& key) const {
-    const auto it = table_.find(key);
-    if (it == table_.end()) return std::nullopt;
-    const std::uint32_t v = it->second;
+    const std::uint32_t v = table_.find(key);
+    if (v == VoxelHashTable::kEmpty) return std::nullopt;
     const Voxel& vx = voxels_[v];
     if (vx.state == State::kConverged) {
       const std::uint32_t r = forest_.root(v);
@@ -277,7 +256,7 @@ class VoxelMap {
         if (vx.payload && vx.payload->has_plane) ++s.planar_voxels;
       }
     }
-    s.bytes_held = *table_bytes_ + voxels_.capacity() * sizeof(Voxel) + forest_.bytesHeld() + payload_bytes +
+    s.bytes_held = table_.bytesHeld() + voxels_.capacity() * sizeof(Voxel) + forest_.bytesHeld() + payload_bytes +
                    newly_converged_.capacity() * sizeof(std::uint32_t);
     return s;
   }
@@ -338,9 +317,8 @@ class VoxelMap {
       ++res.rejected_range;
       return;
     }
-    auto it = table_.find(*key);
-    std::uint32_t v;
-    if (it == table_.end()) {
+    std::uint32_t v = table_.find(*key);
+    if (v == VoxelHashTable::kEmpty) {
       v = static_cast<std::uint32_t>(voxels_.size());
       Voxel vx;
       vx.key = *key;
@@ -351,11 +329,9 @@ class VoxelMap {
         return;
       }
       voxels_.push_back(std::move(vx));
-      const auto node = forest_.makeNode();
-      (void)node;  // node ids equal voxel ids
-      table_.emplace(*key, v);
+      forest_.makeNode();  // node ids equal voxel ids
+      table_.insert(*key, v);
     } else {
-      v = it->second;
       Voxel& vx = voxels_[v];
       if (vx.state != State::kCollecting) {
         ++res.accepted;  // a frozen voxel ignores further points (paper §III-C-2)
@@ -407,9 +383,9 @@ class VoxelMap {
                 std::abs(static_cast<std::int64_t>(key.y) + dy) > kMaxVoxelKeyComponent ||
                 std::abs(static_cast<std::int64_t>(key.z) + dz) > kMaxVoxelKeyComponent)
               continue;
-            const auto it = table_.find(key.offset(dx, dy, dz));
-            if (it == table_.end() || voxels_[it->second].state != State::kConverged) continue;
-            const std::uint32_t ra = forest_.root(v), rb = forest_.root(it->second);
+            const std::uint32_t nbr = table_.find(key.offset(dx, dy, dz));
+            if (nbr == VoxelHashTable::kEmpty || voxels_[nbr].state != State::kConverged) continue;
+            const std::uint32_t ra = forest_.root(v), rb = forest_.root(nbr);
             if (ra == rb) continue;
             const Payload& pa = *voxels_[ra].payload;
             const Payload& pb = *voxels_[rb].payload;
@@ -553,12 +529,9 @@ class VoxelMap {
                          wa * wa * a.covariance() + wb * wb * b.covariance());
   }
 
-  using TableAllocator = detail::CountingAllocator<std::pair<const VoxelKey, std::uint32_t>>;
-
   Settings settings_;
   Scalar coplanarity_chi2_ = Scalar(16.266);  // χ²₃ quantile of settings_.coplanarity_confidence
-  std::unique_ptr<std::size_t> table_bytes_;  // bytes held by table_, counted by its allocator
-  std::unordered_map<VoxelKey, std::uint32_t, VoxelKeyHash, std::equal_to<VoxelKey>, TableAllocator> table_;
+  VoxelHashTable table_;
   std::vector<Voxel> voxels_;  // id = forest node id
   PlaneForest forest_;
   std::vector<std::uint32_t> newly_converged_;
