@@ -486,3 +486,50 @@ TEST_CASE("const queries from several threads equal serial queries", "[voxel_map
   CHECK(parallel == serial);
   CHECK(std::count(serial.begin(), serial.end(), -1) < std::int64_t(queries.size() / 2));
 }
+
+TEST_CASE("the default fusion mode is the most accurate over several floors", "[voxel_map][accuracy]") {
+  // RMS over 5 floors (10 m x 10 m, 40k points, level and 5° tilted) of the largest father's normal
+  // angle and offset errors. The default (exact) must be at least as good as information form within
+  // 5%, and far better than the paper's trace weighting.
+  const vmpp::FusionMode modes[3] = {vmpp::FusionMode::kExact, vmpp::FusionMode::kInformation, vmpp::FusionMode::kTrace};
+  REQUIRE(vmpp::VoxelMapSettings<double>().fusion == vmpp::FusionMode::kExact);
+  double sq_ang[3] = {0, 0, 0}, sq_off[3] = {0, 0, 0};
+  for (int seed = 0; seed < 5; ++seed) {
+    for (const double tilt : {0.0, 0.087}) {
+      auto rng = vmpp_test::makeRng(200 + std::uint64_t(seed));
+      const Eigen::Vector3d n(std::sin(tilt), 0, std::cos(tilt)), c(5, 5, 0.1);
+      const Eigen::Vector3d t1 = n.unitOrthogonal(), t2 = n.cross(t1);
+      Scene sc;
+      addSurface(sc, rng, 0, c - 5 * t1 - 5 * t2, 10 * t1, 10 * t2, 40000);
+      for (int m = 0; m < 3; ++m) {
+        vmpp::VoxelMapSettings<double> s;
+        s.fusion = modes[m];
+        VoxelMapd map(s);
+        auto r = vmpp_test::makeRng(300 + std::uint64_t(seed));
+        insertInBatches(map, sc, r);
+        const vmpp::Planed* best = nullptr;
+        std::uint32_t best_kids = 0;
+        map.forEachFather([&](std::uint32_t, const vmpp::Planed& p, std::uint32_t k) {
+          if (!best || k > best_kids) {
+            best = &p;
+            best_kids = k;
+          }
+        });
+        REQUIRE(best != nullptr);
+        const auto truth = vmpp::Planed::fromHessian(n, -n.dot(c), best->anchor(), nullptr, best->mainAxis());
+        const double ang = std::acos(std::min(1.0, std::abs(best->normal().dot(n))));
+        const double off = std::abs(best->delta() - truth->delta()) / best->omega().norm();
+        sq_ang[m] += ang * ang;
+        sq_off[m] += off * off;
+      }
+    }
+  }
+  const char* names[3] = {"exact", "information", "trace"};
+  for (int m = 0; m < 3; ++m)
+    WARN(names[m] << ": rms angle " << std::sqrt(sq_ang[m] / 10) * 1e3 << " mrad, rms offset "
+                  << std::sqrt(sq_off[m] / 10) * 1e3 << " mm");
+  CHECK(sq_ang[0] <= 1.05 * 1.05 * sq_ang[1]);
+  CHECK(sq_off[0] <= 1.05 * 1.05 * sq_off[1]);
+  CHECK(sq_ang[0] * 25 < sq_ang[2]);  // trace weighting: > 5x the angle error
+  CHECK(sq_off[0] * 25 < sq_off[2]);
+}
