@@ -19,8 +19,9 @@ struct Cloud {
   std::vector<Eigen::Matrix3d> cov;
 };
 
-/// `n` points of the floor-and-walls scene whose floor has side `side_m`.
-Cloud makeScene(std::size_t n, double side_m, std::uint64_t seed) {
+/// `n` points of the floor-and-walls scene whose floor has side `side_m` (covariances only when
+/// with_cov: 72 bytes a point).
+Cloud makeScene(std::size_t n, double side_m, std::uint64_t seed, bool with_cov = true) {
   std::mt19937_64 rng(seed);
   std::uniform_real_distribution<double> u(0.0, 1.0);
   std::normal_distribution<double> g(0.0, 0.02);
@@ -29,7 +30,7 @@ Cloud makeScene(std::size_t n, double side_m, std::uint64_t seed) {
   const double p_floor = floor_area / (floor_area + wall_area);
   Cloud c;
   c.p.reserve(n);
-  c.cov.assign(n, 4e-4 * Eigen::Matrix3d::Identity());
+  if (with_cov) c.cov.assign(n, 4e-4 * Eigen::Matrix3d::Identity());
   for (std::size_t i = 0; i < n; ++i) {
     Eigen::Vector3d p;
     if (u(rng) < p_floor) {
@@ -128,7 +129,7 @@ void BM_ConvergeAndMerge(benchmark::State& state) {
   const auto n = std::size_t(state.range(0));
   const bool merging = state.range(1) != 0;
   const double side = sideFor(n);
-  const Cloud scene = makeScene(4 * n, side, 4);
+  const Cloud scene = trajectoryOrder(makeScene(4 * n, side, 4, false), side);
   std::size_t converged = 0;
   for (auto _ : state) {
     state.PauseTiming();
@@ -145,7 +146,10 @@ void BM_ConvergeAndMerge(benchmark::State& state) {
       else if (c == 49) last.push_back(p);
       ++c;
     }
-    map.insert(fill, std::vector<Eigen::Matrix3d>(fill.size(), 4e-4 * Eigen::Matrix3d::Identity()));
+    for (std::size_t b = 0; b < fill.size(); b += 1000000) {
+      const std::vector<Eigen::Vector3d> part(fill.begin() + long(b), fill.begin() + long(std::min(fill.size(), b + 1000000)));
+      map.insert(part, std::vector<Eigen::Matrix3d>(part.size(), 4e-4 * Eigen::Matrix3d::Identity()));
+    }
     const std::vector<Eigen::Matrix3d> last_cov(last.size(), 4e-4 * Eigen::Matrix3d::Identity());
     state.ResumeTiming();
     const auto res = map.insert(last, last_cov);
@@ -164,8 +168,8 @@ BENCHMARK(BM_InsertSteadyState)
     ->Unit(benchmark::kMicrosecond);
 BENCHMARK(BM_LookupToRoot)->ArgsProduct({{10000, 100000, 1000000, 10000000}, {20}, {1}})->ArgsProduct({{10000, 10000000}, {0}, {0}});
 BENCHMARK(BM_ConvergeAndMerge)
-    ->ArgsProduct({{10000, 100000, 1000000}, {0, 1}})
-    ->Iterations(3)
+    ->ArgsProduct({{10000, 100000, 1000000, 10000000}, {0, 1}})
+    ->Iterations(2)
     ->Unit(benchmark::kMillisecond);
 
 BENCHMARK_MAIN();
