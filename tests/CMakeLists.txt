@@ -19,6 +19,7 @@ endfunction()
 vmpp_add_test(vmpp_test_core core/test_point_noise_model.cpp core/test_plane.cpp core/test_plane_accumulator.cpp)
 vmpp_add_test(vmpp_test_map map/test_voxel_key.cpp map/test_plane_forest.cpp map/test_voxel_hash_table.cpp
               map/test_voxel_map.cpp)
+vmpp_add_test(vmpp_test_residual residual/test_point_to_plane.cpp)
 
 # --- Packaging: the ways users consume vmpp -------------------------------------------------------
 add_test(NAME readme_snippet COMMAND vmpp_readme_snippet)

@@ -15,3 +15,4 @@
 #include "vmpp/map/voxel_hash_table.hpp"
 #include "vmpp/map/point_cloud_traits.hpp"
 #include "vmpp/map/voxel_map.hpp"
+#include "vmpp/residual/point_to_plane.hpp"

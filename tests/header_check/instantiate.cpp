@@ -2,6 +2,7 @@
 // -Wall -Wextra -Wpedantic -Wconversion -Werror as part of vmpp_header_check: parsing a header alone
 // does not compile a template's members, this does.
 #include <vmpp/vmpp.hpp>
+#include <vmpp/residual/point_to_plane_parallel.hpp>
 
 namespace vmpp {
 template struct PointNoiseSettings<float>;
@@ -24,4 +25,8 @@ template struct VoxelMapSettings<float>;
 template struct VoxelMapSettings<double>;
 template class VoxelMap<float>;
 template class VoxelMap<double>;
+template struct ResidualSettings<float>;
+template struct ResidualSettings<double>;
+template class PointToPlaneMatcher<float>;
+template class PointToPlaneMatcher<double>;
 }  // namespace vmpp
