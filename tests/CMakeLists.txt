@@ -20,6 +20,20 @@ vmpp_add_test(vmpp_test_core core/test_point_noise_model.cpp core/test_plane.cpp
 vmpp_add_test(vmpp_test_map map/test_voxel_key.cpp map/test_plane_forest.cpp map/test_voxel_hash_table.cpp
               map/test_voxel_map.cpp)
 vmpp_add_test(vmpp_test_residual residual/test_point_to_plane.cpp)
+vmpp_add_test(vmpp_test_examples examples/test_ply_reader.cpp)
+target_include_directories(vmpp_test_examples PRIVATE ${PROJECT_SOURCE_DIR}/examples)
+file(MAKE_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR}/scratch)
+target_compile_definitions(vmpp_test_examples PRIVATE VMPP_TEST_SCRATCH_DIR="${CMAKE_CURRENT_BINARY_DIR}/scratch")
+
+# Tests on real recorded data: one ctest per dataset, skipped (exit 77) when the folder is absent.
+add_executable(vmpp_test_realdata realdata/realdata_main.cpp realdata/test_registration_pair.cpp)
+target_include_directories(vmpp_test_realdata PRIVATE ${CMAKE_CURRENT_SOURCE_DIR} ${PROJECT_SOURCE_DIR}/examples)
+target_link_libraries(vmpp_test_realdata PRIVATE vmpp::vmpp Catch2::Catch2 Threads::Threads vmpp_project_warnings)
+add_test(NAME realdata_registration_pair
+         COMMAND vmpp_test_realdata ${VMPP_SHARED_DATA_DIR}/registration_pair "[registration]")
+add_test(NAME realdata_runner_skips_without_data COMMAND vmpp_test_realdata ${CMAKE_CURRENT_BINARY_DIR}/no_such_dataset)
+set_tests_properties(realdata_runner_skips_without_data PROPERTIES PASS_REGULAR_EXPRESSION "SKIPPED: dataset folder")
+set_tests_properties(realdata_registration_pair PROPERTIES SKIP_RETURN_CODE 77)
 
 # --- Packaging: the ways users consume vmpp -------------------------------------------------------
 add_test(NAME readme_snippet COMMAND vmpp_readme_snippet)

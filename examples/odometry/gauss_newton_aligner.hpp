@@ -1,0 +1,96 @@
+// vmpp examples — iterated Gauss–Newton alignment of a body-frame cloud to a VoxelMap through the
+// public residual API: re-match every iteration, Huber kernel on the normalised residual, and a
+// gate that accounts for the pose uncertainty (wide while the pose is uncertain, shrinking to the
+// post-fit covariance H⁻¹ as the iterations converge).
+#pragma once
+
+#include <cmath>
+#include <vector>
+
+#include <Eigen/Dense>
+#include <Eigen/Geometry>
+
+#include <vmpp/residual/point_to_plane.hpp>
+
+namespace vmpp_examples {
+
+struct AlignSettings {
+  int max_iterations = 30;
+  /// Prior uncertainty of the initial pose, used to widen the gate at the first iterations; it
+  /// halves every iteration (never below the post-fit covariance).
+  double prior_rotation_sigma_rad = 0.05;
+  double prior_translation_sigma_m = 0.5;
+  /// Huber threshold on |h|/σ_h.
+  double huber_k = 1.5;
+  /// Stop when the update is below both.
+  double converged_rotation_rad = 1e-6;
+  double converged_translation_m = 1e-5;
+};
+
+struct AlignResult {
+  Eigen::Isometry3d T_world_body = Eigen::Isometry3d::Identity();
+  Eigen::Matrix<double, 6, 6> covariance = Eigen::Matrix<double, 6, 6>::Identity();  ///< H⁻¹, [δθ δt]
+  int iterations = 0;
+  std::size_t residuals = 0;       ///< residuals of the last iteration
+  bool converged = false;
+  /// Smallest eigenvalue of H relative to the largest: near 0 means a degenerate geometry.
+  double relative_min_information = 0.0;
+};
+
+inline Eigen::Matrix3d expSO3(const Eigen::Vector3d& w) {
+  const double a = w.norm();
+  if (a < 1e-12) return Eigen::Matrix3d::Identity() + vmpp::skew<double>(w);
+  return Eigen::AngleAxisd(a, w / a).toRotationMatrix();
+}
+
+/// Aligns `cloud_body` to the map from the initial guess T_world_body.
+template <typename Cloud>
+AlignResult alignToMap(const vmpp::PointToPlaneMatcher<double>& matcher, const Cloud& cloud_body,
+                       const vmpp::PointNoiseModeld& noise, const Eigen::Isometry3d& T_init,
+                       const AlignSettings& s = {}) {
+  AlignResult res;
+  res.T_world_body = T_init;
+  Eigen::Matrix<double, 6, 6> prior = Eigen::Matrix<double, 6, 6>::Zero();
+  prior.topLeftCorner<3, 3>().diagonal().setConstant(s.prior_rotation_sigma_rad * s.prior_rotation_sigma_rad);
+  prior.bottomRightCorner<3, 3>().diagonal().setConstant(s.prior_translation_sigma_m * s.prior_translation_sigma_m);
+  Eigen::Matrix<double, 6, 6> cov_gate = prior;
+  std::vector<vmpp::PointToPlaneResidual<double>> residuals;
+  for (int it = 0; it < s.max_iterations; ++it) {
+    res.iterations = it + 1;
+    matcher.matchAll(cloud_body, res.T_world_body, noise, residuals, &cov_gate);
+    res.residuals = residuals.size();
+    if (residuals.size() < 6) return res;
+    Eigen::Matrix<double, 6, 6> H = Eigen::Matrix<double, 6, 6>::Zero();
+    Eigen::Matrix<double, 6, 1> g = Eigen::Matrix<double, 6, 1>::Zero();
+    for (const auto& r : residuals) {
+      // Huber on h normalised by the predicted spread, pose uncertainty included (the same variance
+      // the gate uses): while the pose is uncertain a correct match far off is not down-weighted;
+      // as cov_gate shrinks this becomes the plain kernel on h/σ_h.
+      const double spread2 = r.variance + (r.J_pose * cov_gate * r.J_pose.transpose())(0, 0);
+      const double z = std::abs(r.h) / std::sqrt(spread2);
+      const double w = (z <= s.huber_k ? 1.0 : s.huber_k / z) / r.variance;
+      H.noalias() += w * r.J_pose.transpose() * r.J_pose;
+      g.noalias() += w * r.J_pose.transpose() * r.h;
+    }
+    const Eigen::SelfAdjointEigenSolver<Eigen::Matrix<double, 6, 6>> es(H, Eigen::EigenvaluesOnly);
+    res.relative_min_information = es.eigenvalues()(0) / es.eigenvalues()(5);
+    const Eigen::LDLT<Eigen::Matrix<double, 6, 6>> ldlt(H);
+    const Eigen::Matrix<double, 6, 1> delta = -ldlt.solve(g);
+    if (!delta.allFinite()) return res;
+    Eigen::Matrix3d R = res.T_world_body.linear() * expSO3(delta.head<3>());
+    const Eigen::JacobiSVD<Eigen::Matrix3d> svd(R, Eigen::ComputeFullU | Eigen::ComputeFullV);
+    R = svd.matrixU() * svd.matrixV().transpose();  // keep R orthonormal
+    res.T_world_body.linear() = R;
+    res.T_world_body.translation() += delta.tail<3>();
+    res.covariance = ldlt.solve(Eigen::Matrix<double, 6, 6>::Identity());
+    prior *= 0.25;  // σ halves
+    cov_gate = prior + res.covariance;
+    if (delta.head<3>().norm() < s.converged_rotation_rad && delta.tail<3>().norm() < s.converged_translation_m) {
+      res.converged = true;
+      return res;
+    }
+  }
+  return res;
+}
+
+}  // namespace vmpp_examples
