@@ -72,6 +72,19 @@ std::string rejections(const vmpp::InsertResult& r) {
          std::to_string(r.merge_skipped_unreliable);
 }
 
+/// The father with the most kids (nullptr for a map without fathers) and its kid count.
+std::pair<const vmpp::Planed*, std::uint32_t> largestFather(const VoxelMapd& map) {
+  const vmpp::Planed* best = nullptr;
+  std::uint32_t best_kids = 0;
+  map.forEachFather([&](std::uint32_t, const vmpp::Planed& p, std::uint32_t kids) {
+    if (!best || kids > best_kids) {
+      best = &p;
+      best_kids = kids;
+    }
+  });
+  return {best, best_kids};
+}
+
 /// Fathers of the converged voxels whose centre lies on surface `pred`.
 std::set<std::uint32_t> fathersWhere(const VoxelMapd& map, const std::function<bool(const Eigen::Vector3d&)>& pred) {
   std::set<std::uint32_t> f;
@@ -91,10 +104,7 @@ TEST_CASE("a 20 m x 20 m floor ends as one father", "[voxel_map][scene]") {
   VoxelMapd map;
   const auto ins = insertInBatches(map, sc, rng);
   const auto st = map.stats();
-  std::map<std::uint32_t, std::uint32_t> sizes;
-  map.forEachFather([&](std::uint32_t id, const vmpp::Planed&, std::uint32_t kids) { sizes[id] = kids + 1; });
-  std::uint32_t largest = 0;
-  for (const auto& [id, n] : sizes) largest = std::max(largest, n);
+  const std::uint32_t largest = largestFather(map).second + 1;
   INFO("voxels " << st.voxels << ", converged " << st.converged << ", fathers " << st.fathers << ", kids " << st.kids
                  << ", largest father " << largest << " voxels; " << rejections(ins));
   CHECK(st.converged > 1500);  // 1600 voxels of ~100 points each
@@ -180,8 +190,7 @@ TEST_CASE("a 45 deg roof on the main-axis boundary merges into one father", "[vo
     (p.mainAxis() == vmpp::Axis::X ? axis_x : axis_z) += p.mainAxis() != vmpp::Axis::Y;
   });
   const auto st = map.stats();
-  std::uint32_t largest = 0;
-  map.forEachFather([&](std::uint32_t, const vmpp::Planed&, std::uint32_t kids) { largest = std::max(largest, kids + 1); });
+  const std::uint32_t largest = largestFather(map).second + 1;
   INFO("voxel main axes without merging: x " << axis_x << ", z " << axis_z << "; converged " << st.converged
                                               << ", fathers " << st.fathers << ", largest " << largest << "; "
                                               << rejections(ins));
@@ -222,25 +231,16 @@ TEST_CASE("fusion modes on the floor: fathers beat kids by 3x, errors and NEES r
   std::nth_element(kid_off.begin(), kid_off.begin() + long(kid_off.size() / 2), kid_off.end());
   const double med_ang = kid_ang[kid_ang.size() / 2], med_off = kid_off[kid_off.size() / 2];
 
-  std::map<vmpp::FusionMode, double> ang_by_mode;
   for (const auto mode : {vmpp::FusionMode::kExact, vmpp::FusionMode::kInformation, vmpp::FusionMode::kTrace}) {
     vmpp::VoxelMapSettings<double> s;
     s.fusion = mode;
     VoxelMapd map(s);
     auto rng_mode = vmpp_test::makeRng(75);
     insertInBatches(map, sc, rng_mode);
-    const vmpp::Planed* largest = nullptr;
-    std::uint32_t largest_kids = 0;
-    map.forEachFather([&](std::uint32_t, const vmpp::Planed& p, std::uint32_t kids) {
-      if (!largest || kids > largest_kids) {
-        largest = &p;
-        largest_kids = kids;
-      }
-    });
+    const auto [largest, largest_kids] = largestFather(map);
     REQUIRE(largest != nullptr);
     double a, o, ne;
     errors(*largest, a, o, ne);
-    ang_by_mode[mode] = a;
     const char* name = mode == vmpp::FusionMode::kExact ? "exact" : mode == vmpp::FusionMode::kInformation ? "information" : "trace";
     WARN("fusion " << name << ": father of " << largest_kids + 1 << " voxels, angle error " << a * 1e3
                    << " mrad, offset error " << o * 1e3 << " mm, NEES " << ne << " (median kid: " << med_ang * 1e3
@@ -507,14 +507,7 @@ TEST_CASE("the default fusion mode is the most accurate over several floors", "[
         VoxelMapd map(s);
         auto r = vmpp_test::makeRng(300 + std::uint64_t(seed));
         insertInBatches(map, sc, r);
-        const vmpp::Planed* best = nullptr;
-        std::uint32_t best_kids = 0;
-        map.forEachFather([&](std::uint32_t, const vmpp::Planed& p, std::uint32_t k) {
-          if (!best || k > best_kids) {
-            best = &p;
-            best_kids = k;
-          }
-        });
+        const vmpp::Planed* best = largestFather(map).first;
         REQUIRE(best != nullptr);
         const auto truth = vmpp::Planed::fromHessian(n, -n.dot(c), best->anchor(), nullptr, best->mainAxis());
         const double ang = std::acos(std::min(1.0, std::abs(best->normal().dot(n))));
