@@ -8,6 +8,11 @@ endfunction()
 vmpp_add_benchmark(vmpp_bench_plane bench_plane_accumulator.cpp)
 vmpp_add_benchmark(vmpp_bench_voxel_map bench_voxel_map.cpp)
 
+# Baseline for matching: nanoflann (Debian's libnanoflann-dev), the k-d tree FAST-LIO-style systems use.
+find_package(nanoflann REQUIRED)
+vmpp_add_benchmark(vmpp_bench_match bench_match.cpp)
+target_link_libraries(vmpp_bench_match PRIVATE nanoflann::nanoflann)
+
 if(NOT CMAKE_BUILD_TYPE STREQUAL "Release" AND NOT CMAKE_CONFIGURATION_TYPES)
   message(STATUS "vmpp: benchmarks are configured without CMAKE_BUILD_TYPE=Release; figures will not be representative")
 endif()

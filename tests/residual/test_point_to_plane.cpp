@@ -53,7 +53,8 @@ TEST_CASE("residual Jacobians match numeric differentiation", "[residual][jacobi
     const Eigen::Vector3d p_body = 4.0 * vmpp_test::gaussVec(rng);
     const Eigen::Matrix3d cov_body = vmpp_test::randomSpd<3>(rng, 1e-5, 1e-3);
     const Eigen::Vector3d p_world = T * p_body;
-    const auto r = Matcher::evaluate(plane, p_body, T.linear(), p_world, T.linear() * cov_body * T.linear().transpose());
+    const auto r = Matcher::evaluate(plane, p_body, T.linear(), p_world, cov_body);
+    CHECK(relativeError(r.J_plane, plane.signedDistanceJacobian(p_world)) < 1e-12);
 
     // Pose: R·Exp(δθ), t + δt.
     const auto h_pose = [&](const Eigen::VectorXd& xi) -> Eigen::VectorXd {
@@ -83,7 +84,7 @@ TEST_CASE("residual variance matches Monte Carlo of plane and point noise", "[re
   const Eigen::Vector3d p_body = T.inverse() * Eigen::Vector3d(1.6, 2.3, 0.3);  // 0.3 m off the plane
   const Eigen::Matrix3d cov_body = vmpp_test::randomSpd<3>(rng, 1e-5, 4e-4);
   const Eigen::Matrix3d R = T.linear();
-  const auto r = Matcher::evaluate(plane, p_body, R, T * p_body, R * cov_body * R.transpose());
+  const auto r = Matcher::evaluate(plane, p_body, R, T * p_body, cov_body);
   const int trials = 20000;
   double nees = 0.0;
   for (int i = 0; i < trials; ++i) {

@@ -289,10 +289,10 @@ class VoxelMap {
   enum class State : std::uint8_t { kCollecting, kConverged, kNonPlanar };
 
   struct Payload {
-    PlaneAccumulator<Scalar> acc;
-    Plane<Scalar> plane;
+    Plane<Scalar> plane;  // first: queries read only the plane, and only its first cache lines
     bool has_plane = false;
     bool reliable = false;  // λ_mid ≥ reliable_extent_ratio·λ_min: may take part in eq. 9
+    PlaneAccumulator<Scalar> acc;
     explicit Payload(const Vector3& anchor) : acc(anchor) {}
   };
 

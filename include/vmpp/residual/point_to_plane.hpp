@@ -90,28 +90,33 @@ class PointToPlaneMatcher {
     if (!p_body.allFinite() || !cov_body.allFinite()) return std::nullopt;
     const Matrix3 R = T_world_body.linear();
     const Vector3 p_world = R * p_body + T_world_body.translation();
-    const Matrix3 cov_world_point = R * cov_body * R.transpose();
     const auto key = voxelKeyOf<Scalar>(p_world, map_->settings().voxel_size_m);
     if (!key) return std::nullopt;
 
     std::optional<Residual> best;
-    Scalar best_score = Scalar(0);
+    Scalar best_z2 = Scalar(0), best_var = Scalar(0);
+    const Scalar gate2 = settings_.gate_sigma * settings_.gate_sigma;
     const auto consider = [&](const VoxelKey& k) {
       const auto m = map_->lookup(k);
       if (!m || (!m->converged && !settings_.use_unconverged_planes)) return;
-      Residual r = evaluate(*m->plane, p_body, R, p_world, cov_world_point);
+      // Value and variance first; the pose Jacobian only for a candidate the gate may keep.
+      Residual r;
+      evaluateValue(*m->plane, R, p_world, cov_body, r);
       Scalar gate_var = r.variance;
-      if (cov_pose) gate_var += (r.J_pose * (*cov_pose) * r.J_pose.transpose())(0, 0);
-      const Scalar z2 = r.h * r.h / gate_var;
-      if (!(z2 < settings_.gate_sigma * settings_.gate_sigma)) return;  // two-sided: |h| beyond the gate
-      // Most likely plane: highest Gaussian density of h.
-      const Scalar score = -Scalar(0.5) * z2 - Scalar(0.5) * std::log(gate_var);
-      if (!best || score > best_score) {
-        r.father_id = m->father_id;
-        r.converged_plane = m->converged;
-        best = r;
-        best_score = score;
+      if (cov_pose) {
+        evaluatePoseJacobian(p_body, R, r);
+        gate_var += (r.J_pose * (*cov_pose) * r.J_pose.transpose())(0, 0);
       }
+      const Scalar z2 = r.h * r.h / gate_var;
+      if (!(z2 < gate2)) return;  // two-sided: |h| beyond the gate on either side
+      // Most likely plane: highest Gaussian density of h, i.e. smallest z² + log σ².
+      if (best && !(z2 + std::log(gate_var / best_var) < best_z2)) return;
+      if (!cov_pose) evaluatePoseJacobian(p_body, R, r);
+      r.father_id = m->father_id;
+      r.converged_plane = m->converged;
+      best.emplace(r);
+      best_z2 = z2;
+      best_var = gate_var;
     };
     consider(*key);
     if (!best && settings_.search_neighbours) {
@@ -156,23 +161,42 @@ class PointToPlaneMatcher {
     return out.size();
   }
 
-  /// h, σ_h² and the Jacobians of a body point against a given plane (eq. 12–14), no gate.
+  /// h, σ_h² and the Jacobians of a body point (body covariance cov_body) against a given plane
+  /// (eq. 12–14), no gate. With a = Rᵀn̂: ∂h/∂δθ = −n̂ᵀR[p_b]× = (p_b × a)ᵀ and n̂ᵀRΣ_bRᵀn̂ = aᵀΣ_b a.
   static Residual evaluate(const Plane<Scalar>& plane, const Vector3& p_body, const Matrix3& R_world_body,
-                           const Vector3& p_world, const Matrix3& cov_world_point) {
+                           const Vector3& p_world, const Matrix3& cov_body) {
     Residual r;
-    r.p_world = p_world;
-    r.normal_world = plane.normal();
-    r.h = plane.signedDistance(p_world);
-    r.J_point_world = r.normal_world.transpose();
-    r.J_plane = plane.signedDistanceJacobian(p_world);
-    r.J_pose.template leftCols<3>() = -r.normal_world.transpose() * R_world_body * skew<Scalar>(p_body);
-    r.J_pose.template rightCols<3>() = r.normal_world.transpose();
-    r.variance = (r.J_plane * plane.covariance() * r.J_plane.transpose())(0, 0) +
-                 r.normal_world.dot(cov_world_point * r.normal_world);
+    evaluateValue(plane, R_world_body, p_world, cov_body, r);
+    evaluatePoseJacobian(p_body, R_world_body, r);
     return r;
   }
 
  private:
+  /// h, n̂, ∂h/∂p_world, ∂h/∂(a, b, δ) and σ_h² into r.
+  static void evaluateValue(const Plane<Scalar>& plane, const Matrix3& R_world_body, const Vector3& p_world,
+                            const Matrix3& cov_body, Residual& r) {
+    const auto idx = uvwIndices(plane.mainAxis());
+    const Vector3 omega = plane.omega();
+    const Scalar inv_norm = Scalar(1) / omega.norm();
+    const Vector3 d = p_world - plane.anchor();
+    r.p_world = p_world;
+    r.normal_world = omega * inv_norm;
+    r.h = (omega.dot(d) + plane.delta()) * inv_norm;
+    r.J_point_world = r.normal_world.transpose();
+    // ∂h/∂(a, b, δ) (DESIGN §6), as Plane::signedDistanceJacobian.
+    r.J_plane << (d(idx[0]) - r.h * plane.a() * inv_norm) * inv_norm, (d(idx[1]) - r.h * plane.b() * inv_norm) * inv_norm,
+        inv_norm;
+    const Vector3 a = R_world_body.transpose() * r.normal_world;
+    r.variance = (r.J_plane * plane.covariance() * r.J_plane.transpose())(0, 0) + a.dot(cov_body * a);
+  }
+
+  /// ∂h/∂[δθ δt] into r (needs r.normal_world).
+  static void evaluatePoseJacobian(const Vector3& p_body, const Matrix3& R_world_body, Residual& r) {
+    const Vector3 a = R_world_body.transpose() * r.normal_world;
+    r.J_pose.template leftCols<3>() = p_body.cross(a).transpose();
+    r.J_pose.template rightCols<3>() = r.normal_world.transpose();
+  }
+
   const VoxelMap<Scalar>* map_;
   ResidualSettings<Scalar> settings_;
 };
