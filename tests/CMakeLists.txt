@@ -25,6 +25,14 @@ target_include_directories(vmpp_test_examples PRIVATE ${PROJECT_SOURCE_DIR}/exam
 file(MAKE_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR}/scratch)
 target_compile_definitions(vmpp_test_examples PRIVATE VMPP_TEST_SCRATCH_DIR="${CMAKE_CURRENT_BINARY_DIR}/scratch")
 
+if(VMPP_HAVE_CERES)
+  find_package(Ceres REQUIRED)  # imported targets are directory-scoped
+  vmpp_add_test(vmpp_test_ceres examples/test_ceres_cost.cpp)
+  target_include_directories(vmpp_test_ceres PRIVATE ${PROJECT_SOURCE_DIR}/examples)
+  target_link_libraries(vmpp_test_ceres PRIVATE Ceres::ceres)
+  add_test(NAME example_ceres_registration COMMAND vmpp_ceres_registration)
+endif()
+
 # Tests on real recorded data: one ctest per dataset, skipped (exit 77) when the folder is absent.
 add_executable(vmpp_test_realdata realdata/realdata_main.cpp realdata/test_registration_pair.cpp)
 target_include_directories(vmpp_test_realdata PRIVATE ${CMAKE_CURRENT_SOURCE_DIR} ${PROJECT_SOURCE_DIR}/examples)

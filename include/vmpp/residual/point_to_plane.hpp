@@ -55,6 +55,9 @@ struct PointToPlaneResidual {
   Eigen::Matrix<Scalar, 1, 6> J_pose = Eigen::Matrix<Scalar, 1, 6>::Zero();  ///< ∂h/∂[δθ δt]
   Eigen::Matrix<Scalar, 1, 3> J_point_world = Eigen::Matrix<Scalar, 1, 3>::Zero();  ///< ∂h/∂p_world
   Eigen::Matrix<Scalar, 1, 3> J_plane = Eigen::Matrix<Scalar, 1, 3>::Zero();  ///< ∂h/∂(a, b, δ)
+  /// The matched plane, owned by the map and valid until its next insert: an optimiser can keep
+  /// re-evaluating the residual against it (evaluate()) while the correspondence is fixed.
+  const Plane<Scalar>* plane = nullptr;
   std::uint32_t father_id = 0;   ///< root voxel id of the plane (own voxel id for unconverged planes)
   std::uint32_t point_index = 0; ///< index of the input point (batch form)
   bool converged_plane = false;  ///< matched a converged voxel's father
@@ -112,6 +115,7 @@ class PointToPlaneMatcher {
       // Most likely plane: highest Gaussian density of h, i.e. smallest z² + log σ².
       if (best && !(z2 + std::log(gate_var / best_var) < best_z2)) return;
       if (!cov_pose) evaluatePoseJacobian(p_body, R, r);
+      r.plane = m->plane;
       r.father_id = m->father_id;
       r.converged_plane = m->converged;
       best.emplace(r);
