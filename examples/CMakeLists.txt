@@ -1,6 +1,7 @@
 # Examples are real programs built on the public API only.
 add_subdirectory(minimal)
 add_subdirectory(ceres)
+add_subdirectory(odometry)
 set(VMPP_HAVE_CERES ${VMPP_HAVE_CERES} PARENT_SCOPE)
 
 # The usage snippet in README.md is compiled (and run by ctest) so that it cannot rot: it is the text

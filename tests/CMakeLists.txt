@@ -33,6 +33,23 @@ if(VMPP_HAVE_CERES)
   add_test(NAME example_ceres_registration COMMAND vmpp_ceres_registration)
 endif()
 
+# vmpp_lo on bad input: a message naming the file and the problem, and a non-zero exit.
+set(_bad "${CMAKE_CURRENT_BINARY_DIR}/bad_kitti")
+add_test(NAME vmpp_lo_bad_input_setup COMMAND ${CMAKE_COMMAND} -DDIR=${_bad} -P ${CMAKE_CURRENT_SOURCE_DIR}/cmake/make_bad_kitti.cmake)
+set_tests_properties(vmpp_lo_bad_input_setup PROPERTIES FIXTURES_SETUP bad_kitti)
+foreach(_case "missing|${_bad}/no_such_folder|no_such_folder: no such folder"
+              "truncated|${_bad}/truncated|000001.bin: truncated scan"
+              "mismatch|${_bad}/mismatch|poses.txt: 1 poses for 2 scans")
+  string(REPLACE "|" ";" _parts "${_case}")
+  list(GET _parts 0 _name)
+  list(GET _parts 1 _dir)
+  list(GET _parts 2 _expect)
+  add_test(NAME vmpp_lo_bad_input_${_name}
+           COMMAND ${CMAKE_COMMAND} "-DCMD=$<TARGET_FILE:vmpp_lo>;--kitti;${_dir}" "-DEXPECT=${_expect}"
+                   -P ${CMAKE_CURRENT_SOURCE_DIR}/cmake/expect_failure.cmake)
+  set_tests_properties(vmpp_lo_bad_input_${_name} PROPERTIES FIXTURES_REQUIRED bad_kitti)
+endforeach()
+
 # Tests on real recorded data: one ctest per dataset, skipped (exit 77) when the folder is absent.
 add_executable(vmpp_test_realdata realdata/realdata_main.cpp realdata/test_registration_pair.cpp)
 target_include_directories(vmpp_test_realdata PRIVATE ${CMAKE_CURRENT_SOURCE_DIR} ${PROJECT_SOURCE_DIR}/examples)

@@ -1,0 +1,169 @@
+// vmpp_lo — LiDAR-only odometry on the vmpp map: voxel-grid down-sampling, constant-velocity
+// prediction, iterated Gauss–Newton on the residual API with re-matching, map insert of the scan
+// with its pose covariance. Reads the KITTI odometry layout; prints a progress line while it runs
+// and, as its last line, a one-line JSON summary.
+//
+//   vmpp_lo --kitti DIR [--poses FILE] [--out TRAJ.tum] [--summary FILE.json] [settings…]
+#include <sys/resource.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cstdio>
+#include <fstream>
+#include <iostream>
+#include <sstream>
+#include <string>
+#include <unordered_map>
+#include <vector>
+
+#include <CLI/CLI.hpp>
+
+#include <vmpp/vmpp.hpp>
+
+#include "datasets/kitti.hpp"
+#include "datasets/trajectory.hpp"
+#include "odometry/gauss_newton_aligner.hpp"
+
+namespace {
+
+using Clock = std::chrono::steady_clock;
+double msSince(Clock::time_point t0) { return std::chrono::duration<double, std::milli>(Clock::now() - t0).count(); }
+
+/// Centroid of the points in each cell of a voxel grid (cell edge `leaf_m`), points beyond
+/// max_range_m or closer than min_range_m dropped.
+std::vector<Eigen::Vector3d> downsample(const std::vector<Eigen::Vector3f>& pts, double leaf_m, double min_range_m,
+                                        double max_range_m) {
+  struct Cell {
+    Eigen::Vector3d sum = Eigen::Vector3d::Zero();
+    int n = 0;
+  };
+  std::unordered_map<vmpp::VoxelKey, Cell, vmpp::VoxelKeyHash> cells;
+  cells.reserve(pts.size() / 4);
+  for (const auto& pf : pts) {
+    const Eigen::Vector3d p = pf.cast<double>();
+    const double r = p.norm();
+    if (!p.allFinite() || r < min_range_m || r > max_range_m) continue;
+    const auto k = vmpp::voxelKeyOf<double>(p, leaf_m);
+    if (!k) continue;
+    Cell& c = cells[*k];
+    c.sum += p;
+    ++c.n;
+  }
+  std::vector<Eigen::Vector3d> out;
+  out.reserve(cells.size());
+  for (const auto& [k, c] : cells) out.push_back(c.sum / c.n);
+  std::sort(out.begin(), out.end(), [](const auto& a, const auto& b) { return a.x() < b.x(); });  // deterministic
+  return out;
+}
+
+double percentile(std::vector<double> v, double q) {
+  if (v.empty()) return 0.0;
+  std::sort(v.begin(), v.end());
+  return v[std::min(v.size() - 1, static_cast<std::size_t>(q * double(v.size() - 1) + 0.5))];
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  CLI::App app{"vmpp_lo: LiDAR-only odometry on the vmpp mergeable voxel map"};
+  std::string kitti_dir, poses_path, out_path, summary_path, fusion = "exact";
+  double leaf_m = 0.3, min_range_m = 0.5, max_range_m = 80.0;
+  vmpp::VoxelMapSettings<double> map_settings;
+  vmpp_examples::AlignSettings align;
+  bool no_merging = false;
+  app.add_option("--kitti", kitti_dir, "folder with velodyne/*.bin (and optionally poses.txt, times.txt)")->required();
+  app.add_option("--poses", poses_path, "reference poses (KITTI format) for ATE/RPE; default DIR/poses.txt if present");
+  app.add_option("--out", out_path, "write the estimated trajectory (TUM format)");
+  app.add_option("--summary", summary_path, "also write the JSON summary to this file");
+  app.add_option("--downsample", leaf_m, "voxel-grid leaf for each scan, m")->check(CLI::PositiveNumber);
+  app.add_option("--min-range", min_range_m, "drop returns closer than this, m")->check(CLI::NonNegativeNumber);
+  app.add_option("--max-range", max_range_m, "drop returns farther than this, m")->check(CLI::PositiveNumber);
+  app.add_option("--voxel-size", map_settings.voxel_size_m, "map voxel size, m")->check(CLI::PositiveNumber);
+  app.add_option("--iterations", align.max_iterations, "Gauss-Newton iterations per scan")->check(CLI::PositiveNumber);
+  app.add_option("--prior-rotation", align.prior_rotation_sigma_rad, "prediction uncertainty (rotation), rad");
+  app.add_option("--prior-translation", align.prior_translation_sigma_m, "prediction uncertainty (translation), m");
+  app.add_flag("--no-merging", no_merging, "keep every voxel's plane (no fathers)");
+  app.add_option("--fusion", fusion, "father fusion: exact, information or trace")
+      ->check(CLI::IsMember({"exact", "information", "trace"}));
+  CLI11_PARSE(app, argc, argv);
+
+  try {
+    map_settings.merging = !no_merging;
+    map_settings.fusion = fusion == "exact" ? vmpp::FusionMode::kExact
+                          : fusion == "information" ? vmpp::FusionMode::kInformation
+                                                    : vmpp::FusionMode::kTrace;
+    const auto seq = vmpp_examples::openKittiSequence(kitti_dir, poses_path);
+    vmpp::VoxelMapd map(map_settings);
+    const vmpp::PointNoiseModeld noise;
+    const vmpp::PointToPlaneMatcher<double> matcher(map);
+
+    std::vector<Eigen::Isometry3d> est;
+    std::vector<double> ms_scan, ms_load, ms_down, ms_align, ms_insert;
+    std::size_t unsure = 0;
+    const std::size_t n = seq.scan_files.size();
+    for (std::size_t i = 0; i < n; ++i) {
+      const auto t_scan = Clock::now();
+      auto t0 = Clock::now();
+      const auto raw = vmpp_examples::readKittiBin(seq.scan_files[i]);
+      ms_load.push_back(msSince(t0));
+      t0 = Clock::now();
+      const auto scan = downsample(raw, leaf_m, min_range_m, max_range_m);
+      ms_down.push_back(msSince(t0));
+
+      Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
+      Eigen::Matrix<double, 6, 6> cov = Eigen::Matrix<double, 6, 6>::Zero();
+      t0 = Clock::now();
+      if (i > 0) {
+        // Constant-velocity prediction.
+        const Eigen::Isometry3d motion = est.size() >= 2 ? est[i - 2].inverse() * est[i - 1] : Eigen::Isometry3d::Identity();
+        const auto res = vmpp_examples::alignToMap(matcher, scan, noise, est[i - 1] * motion, align);
+        T = res.T_world_body;
+        cov = res.covariance;
+        if (!res.converged || res.residuals < scan.size() / 5 || res.relative_min_information < 1e-4) ++unsure;
+      }
+      ms_align.push_back(msSince(t0));
+      t0 = Clock::now();
+      map.insert(scan, T, noise, cov);
+      ms_insert.push_back(msSince(t0));
+      est.push_back(T);
+      ms_scan.push_back(msSince(t_scan));
+      std::fprintf(stderr, "\r[vmpp_lo] scan %zu/%zu  %.1f ms  fathers %zu  unsure %zu   ", i + 1, n, ms_scan.back(),
+                   map.stats().fathers, unsure);
+    }
+    std::fprintf(stderr, "\n");
+
+    if (!out_path.empty()) {
+      std::vector<double> times = seq.times;
+      if (times.empty())
+        for (std::size_t i = 0; i < n; ++i) times.push_back(double(i));
+      vmpp_examples::writeTum(out_path, times, est);
+    }
+    rusage ru{};
+    getrusage(RUSAGE_SELF, &ru);
+    const auto st = map.stats();
+    std::ostringstream js;
+    js.setf(std::ios::fixed);
+    js.precision(4);
+    js << "{\"scans\": " << n;
+    if (!seq.poses.empty() && n >= 3) {
+      js << ", \"ate_rmse_m\": " << vmpp_examples::computeAte(est, seq.poses).rmse_m;
+      js << ", \"rpe_rmse_m\": " << vmpp_examples::computeRpe(est, seq.poses).translation_rmse_m;
+    }
+    js << ", \"ms_per_scan_median\": " << percentile(ms_scan, 0.5) << ", \"ms_per_scan_p95\": " << percentile(ms_scan, 0.95)
+       << ", \"ms_load_median\": " << percentile(ms_load, 0.5) << ", \"ms_downsample_median\": " << percentile(ms_down, 0.5)
+       << ", \"ms_align_median\": " << percentile(ms_align, 0.5) << ", \"ms_insert_median\": " << percentile(ms_insert, 0.5)
+       << ", \"peak_rss_mb\": " << double(ru.ru_maxrss) / 1024.0 << ", \"fathers\": " << st.fathers
+       << ", \"planar_voxels\": " << st.planar_voxels << ", \"unsure_scans\": " << unsure
+       << ", \"merging\": " << (no_merging ? "false" : "true") << ", \"fusion\": \"" << fusion << "\"}";
+    if (!summary_path.empty()) {
+      std::ofstream sf(summary_path);
+      sf << js.str() << '\n';
+      if (!sf) throw std::runtime_error(summary_path + ": cannot write the summary");
+    }
+    std::cout << js.str() << std::endl;
+    return 0;
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "vmpp_lo: %s\n", e.what());
+    return 2;
+  }
+}
