@@ -16,7 +16,8 @@ function(vmpp_add_test name)
   catch_discover_tests(${name} TEST_PREFIX "${name}: ")
 endfunction()
 
-vmpp_add_test(vmpp_test_core core/test_point_noise_model.cpp core/test_plane.cpp core/test_plane_accumulator.cpp)
+vmpp_add_test(vmpp_test_core core/test_point_noise_model.cpp core/test_plane.cpp core/test_plane_accumulator.cpp
+              core/test_so3.cpp)
 vmpp_add_test(vmpp_test_map map/test_voxel_key.cpp map/test_plane_forest.cpp map/test_voxel_hash_table.cpp
               map/test_voxel_map.cpp)
 vmpp_add_test(vmpp_test_residual residual/test_point_to_plane.cpp)

@@ -41,7 +41,7 @@ int main() {
   map.insert(corridor(rng, 150000), Eigen::Isometry3d::Identity(), noise);
 
   Eigen::Isometry3d T_true = Eigen::Isometry3d::Identity();
-  T_true.linear() = vmpp_examples::so3Exp(Eigen::Vector3d(0.02, 0.03, -0.06));  // ~4°
+  T_true.linear() = vmpp::so3Exp<double>(Eigen::Vector3d(0.02, 0.03, -0.06));  // ~4°
   T_true.translation() = Eigen::Vector3d(0.25, 0.12, -0.1);                     // ~30 cm
   std::vector<Eigen::Vector3d> scan;
   for (const auto& p : corridor(rng, 20000)) scan.push_back(T_true.inverse() * p);
@@ -67,7 +67,7 @@ int main() {
     ceres::Solver::Summary summary;
     ceres::Solve(options, &problem, &summary);
     const Eigen::Map<const Eigen::Matrix<double, 6, 1>> d(xi);
-    T.linear() = T.linear() * vmpp_examples::so3Exp(d.head<3>());
+    T.linear() = T.linear() * vmpp::so3Exp<double>(d.head<3>());
     T.translation() += d.tail<3>();
     cov_gate *= 0.25;
     const Eigen::Isometry3d E = T_true.inverse() * T;

@@ -11,23 +11,10 @@
 #include <ceres/ceres.h>
 #include <Eigen/Geometry>
 
+#include <vmpp/core/so3.hpp>
 #include <vmpp/residual/point_to_plane.hpp>
 
 namespace vmpp_examples {
-
-inline Eigen::Matrix3d so3Exp(const Eigen::Vector3d& w) {
-  const double a = w.norm();
-  if (a < 1e-12) return Eigen::Matrix3d::Identity() + vmpp::skew<double>(w);
-  return Eigen::AngleAxisd(a, w / a).toRotationMatrix();
-}
-
-/// Right Jacobian of SO(3): Exp(θ + δ) ≈ Exp(θ)·Exp(J_r(θ)·δ).
-inline Eigen::Matrix3d so3RightJacobian(const Eigen::Vector3d& w) {
-  const double a = w.norm();
-  const Eigen::Matrix3d W = vmpp::skew<double>(w);
-  if (a < 1e-6) return Eigen::Matrix3d::Identity() - 0.5 * W + W * W / 6.0;
-  return Eigen::Matrix3d::Identity() - (1.0 - std::cos(a)) / (a * a) * W + (a - std::sin(a)) / (a * a * a) * W * W;
-}
 
 class PointToPlaneCost final : public ceres::SizedCostFunction<1, 6> {
  public:
@@ -37,13 +24,13 @@ class PointToPlaneCost final : public ceres::SizedCostFunction<1, 6> {
 
   bool Evaluate(double const* const* parameters, double* residuals, double** jacobians) const override {
     const Eigen::Map<const Eigen::Matrix<double, 6, 1>> xi(parameters[0]);
-    const Eigen::Matrix3d R = T0_.linear() * so3Exp(xi.head<3>());
+    const Eigen::Matrix3d R = T0_.linear() * vmpp::so3Exp<double>(xi.head<3>());
     const Eigen::Vector3d p_world = R * p_body_ + T0_.translation() + xi.tail<3>();
     const auto r = vmpp::PointToPlaneMatcher<double>::evaluate(plane_, p_body_, R, p_world, cov_body_);
     residuals[0] = r.h * inv_sigma_;
     if (jacobians && jacobians[0]) {
       Eigen::Map<Eigen::Matrix<double, 1, 6>> J(jacobians[0]);
-      J.head<3>() = r.J_pose.head<3>() * so3RightJacobian(xi.head<3>()) * inv_sigma_;
+      J.head<3>() = r.J_pose.head<3>() * vmpp::so3RightJacobian<double>(xi.head<3>()) * inv_sigma_;
       J.tail<3>() = r.J_pose.tail<3>() * inv_sigma_;
     }
     return true;

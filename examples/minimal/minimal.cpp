@@ -43,11 +43,6 @@ std::vector<Eigen::Vector3d> scanRoom(std::mt19937& rng, int n) {
   return pts;
 }
 
-Eigen::Matrix3d expSO3(const Eigen::Vector3d& w) {
-  const double a = w.norm();
-  return a < 1e-12 ? Eigen::Matrix3d::Identity() : Eigen::AngleAxisd(a, w / a).toRotationMatrix();
-}
-
 }  // namespace
 
 int main() {
@@ -61,7 +56,7 @@ int main() {
 
   // 2. A second scan, taken from T_true, in its body frame.
   Eigen::Isometry3d T_true = Eigen::Isometry3d::Identity();
-  T_true.linear() = expSO3(Eigen::Vector3d(0.01, -0.02, 0.045));  // ~3°
+  T_true.linear() = vmpp::so3Exp<double>(Eigen::Vector3d(0.01, -0.02, 0.045));  // ~3°
   T_true.translation() = Eigen::Vector3d(0.20, -0.12, 0.08);      // ~25 cm
   std::vector<Eigen::Vector3d> scan_body;
   for (const auto& p : scanRoom(rng, 30000)) scan_body.push_back(T_true.inverse() * p);
@@ -81,7 +76,7 @@ int main() {
       g += r.J_pose.transpose() * r.h / r.variance;
     }
     const Eigen::Matrix<double, 6, 1> delta = -H.ldlt().solve(g);
-    T.linear() = T.linear() * expSO3(delta.head<3>());
+    T.linear() = T.linear() * vmpp::so3Exp<double>(delta.head<3>());
     T.translation() += delta.tail<3>();
     cov_pose = H.inverse() + 0.25 * cov_pose;  // the gate narrows as the pose firms up
     const Eigen::Isometry3d E = T_true.inverse() * T;

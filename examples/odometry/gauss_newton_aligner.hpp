@@ -10,6 +10,7 @@
 #include <Eigen/Dense>
 #include <Eigen/Geometry>
 
+#include <vmpp/core/so3.hpp>
 #include <vmpp/residual/point_to_plane.hpp>
 
 namespace vmpp_examples {
@@ -36,12 +37,6 @@ struct AlignResult {
   /// Smallest eigenvalue of H relative to the largest: near 0 means a degenerate geometry.
   double relative_min_information = 0.0;
 };
-
-inline Eigen::Matrix3d expSO3(const Eigen::Vector3d& w) {
-  const double a = w.norm();
-  if (a < 1e-12) return Eigen::Matrix3d::Identity() + vmpp::skew<double>(w);
-  return Eigen::AngleAxisd(a, w / a).toRotationMatrix();
-}
 
 /// Aligns `cloud_body` to the map from the initial guess T_world_body.
 template <typename Cloud>
@@ -77,7 +72,7 @@ AlignResult alignToMap(const vmpp::PointToPlaneMatcher<double>& matcher, const C
     const Eigen::LDLT<Eigen::Matrix<double, 6, 6>> ldlt(H);
     const Eigen::Matrix<double, 6, 1> delta = -ldlt.solve(g);
     if (!delta.allFinite()) return res;
-    Eigen::Matrix3d R = res.T_world_body.linear() * expSO3(delta.head<3>());
+    Eigen::Matrix3d R = res.T_world_body.linear() * vmpp::so3Exp<double>(delta.head<3>());
     const Eigen::JacobiSVD<Eigen::Matrix3d> svd(R, Eigen::ComputeFullU | Eigen::ComputeFullV);
     R = svd.matrixU() * svd.matrixV().transpose();  // keep R orthonormal
     res.T_world_body.linear() = R;

@@ -6,6 +6,7 @@
 
 #include "vmpp/core/types.hpp"
 #include "vmpp/core/chi_square.hpp"
+#include "vmpp/core/so3.hpp"
 #include "vmpp/core/point_noise_model.hpp"
 #include "vmpp/core/plane.hpp"
 #include "vmpp/core/plane_accumulator.hpp"

@@ -29,4 +29,8 @@ template struct ResidualSettings<float>;
 template struct ResidualSettings<double>;
 template class PointToPlaneMatcher<float>;
 template class PointToPlaneMatcher<double>;
+template Mat3<float> so3Exp(const Vec3<float>&);
+template Mat3<double> so3Exp(const Vec3<double>&);
+template Mat3<float> so3RightJacobian(const Vec3<float>&);
+template Mat3<double> so3RightJacobian(const Vec3<double>&);
 }  // namespace vmpp

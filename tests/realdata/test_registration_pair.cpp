@@ -40,7 +40,7 @@ TEST_CASE("registration_pair: refinement from 5-20 cm / 0.5-2 deg converges to <
     for (const auto& d : dirs) {
       Eigen::Isometry3d T0(T_ref);
       T0.translation() += mag * d.normalized();
-      T0.linear() = T0.linear() * vmpp_examples::expSO3(0.1745 * mag * d.normalized().reverse());  // 0.5–2°
+      T0.linear() = T0.linear() * vmpp::so3Exp<double>(0.1745 * mag * d.normalized().reverse());  // 0.5–2°
       const auto res = vmpp_examples::alignToMap(matcher, source, noise, T0, settings);
       const Eigen::Matrix4d E = T_ref.inverse() * res.T_world_body.matrix();
       const Eigen::Matrix3d E_rot = E.topLeftCorner<3, 3>();

@@ -4,6 +4,7 @@
 
 #include <Eigen/Geometry>
 
+#include <vmpp/core/so3.hpp>
 #include <vmpp/residual/point_to_plane.hpp>
 #include <vmpp/residual/point_to_plane_parallel.hpp>
 
@@ -16,11 +17,6 @@ using vmpp_test::numericJacobian;
 using vmpp_test::relativeError;
 
 namespace {
-
-Eigen::Matrix3d expSO3(const Eigen::Vector3d& w) {
-  const double a = w.norm();
-  return a < 1e-300 ? Eigen::Matrix3d::Identity() : Eigen::AngleAxisd(a, w / a).toRotationMatrix();
-}
 
 Eigen::Isometry3d randomPose(std::mt19937_64& rng) {
   Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
@@ -58,7 +54,7 @@ TEST_CASE("residual Jacobians match numeric differentiation", "[residual][jacobi
 
     // Pose: R·Exp(δθ), t + δt.
     const auto h_pose = [&](const Eigen::VectorXd& xi) -> Eigen::VectorXd {
-      const Eigen::Vector3d pw = T.linear() * expSO3(xi.head<3>()) * p_body + T.translation() + xi.tail<3>();
+      const Eigen::Vector3d pw = T.linear() * vmpp::so3Exp<double>(xi.head<3>()) * p_body + T.translation() + xi.tail<3>();
       return Eigen::VectorXd::Constant(1, plane.signedDistance(pw));
     };
     CHECK(relativeError(r.J_pose, numericJacobian(h_pose, Eigen::VectorXd::Zero(6))) < 1e-6);
