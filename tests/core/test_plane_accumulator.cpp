@@ -100,6 +100,7 @@ TEST_CASE("accumulator fit equals a batch least-squares solve", "[accumulator]")
     const Eigen::Matrix3d D = noiseScatter(pts);
     std::vector<Eigen::Vector3d> ps;
     for (const auto& np : pts) ps.push_back(np.p);
+    CHECK(relativeError(accumulate(pts).sumOfPointCovariances(), D) < 1e-12);
     for (const bool compensate : {false, true}) {
       const auto fit = accumulate(pts).fit(fitMode(compensate));
       REQUIRE(fit.has_value());

@@ -183,6 +183,13 @@ class PlaneAccumulator {
   Matrix3 pointCovariance() const {
     return count_ ? Matrix3(scatter_ / countAsScalar(count_)) : Matrix3::Zero();
   }
+  /// Σᵢ Σ_pᵢ, the sum of the added points' covariances (m²): row "1" of the eq. 8 moments.
+  Matrix3 sumOfPointCovariances() const {
+    const auto c = cov_moments_.row(sym(3, 3));
+    Matrix3 S;
+    S << c(0), c(1), c(2), c(1), c(3), c(4), c(2), c(4), c(5);
+    return S;
+  }
   /// The raw eq. 8 moments (rows: xx xy xz yy yz zz x y z 1 of p̃ relative to anchor(); columns:
   /// Σxx Σxy Σxz Σyy Σyz Σzz). Exposed for serialisation and tests.
   const MomentMatrix& covarianceMoments() const noexcept { return cov_moments_; }
@@ -213,15 +220,10 @@ class PlaneAccumulator {
     const int iu = idx[0], iv = idx[1], iw = idx[2];
     const Scalar det_plain = scatter_(iu, iu) * scatter_(iv, iv) - scatter_(iu, iv) * scatter_(iu, iv);
     if (!(det_plain > ratio * scatter_(iu, iu) * scatter_(iv, iv))) return std::nullopt;
-    // Scatter used by the regression: plain, or minus the expected noise scatter (1 − 1/N)·Σᵢ Σ_pᵢ
-    // (row "1" of the eq. 8 moments holds Σᵢ Σ_pᵢ).
+    // Scatter used by the regression: plain, or minus the expected noise scatter (1 − 1/N)·Σᵢ Σ_pᵢ.
     Matrix3 S = scatter_;
     if (settings.compensate_noise_bias) {
-      const Eigen::Matrix<Scalar, 6, 1> sum_cov = cov_moments_.row(sym(3, 3)).transpose();
-      Matrix3 noise;
-      noise << sum_cov(0), sum_cov(1), sum_cov(2), sum_cov(1), sum_cov(3), sum_cov(4), sum_cov(2), sum_cov(4),
-          sum_cov(5);
-      const Matrix3 Sc = scatter_ - (Scalar(1) - Scalar(1) / n_pts) * noise;
+      const Matrix3 Sc = scatter_ - (Scalar(1) - Scalar(1) / n_pts) * sumOfPointCovariances();
       const Scalar det_c = Sc(iu, iu) * Sc(iv, iv) - Sc(iu, iv) * Sc(iu, iv);
       if (Sc(iu, iu) > Scalar(0) && Sc(iv, iv) > Scalar(0) && det_c >= Scalar(0.25) * det_plain) {
         S = Sc;

@@ -435,11 +435,7 @@ class VoxelMap {
     const Scalar h = plane.signedDistance(m);
     if (!(std::abs(h) <= settings_.max_offset_m)) return Coplanarity::kOffset;
     const Vector3 n = plane.normal();
-    const auto sum_cov = acc.covarianceMoments().row(9);  // Σᵢ Σ_pᵢ: xx xy xz yy yz zz
-    const Scalar noise = (n.x() * n.x() * sum_cov(0) + Scalar(2) * n.x() * n.y() * sum_cov(1) +
-                          Scalar(2) * n.x() * n.z() * sum_cov(2) + n.y() * n.y() * sum_cov(3) +
-                          Scalar(2) * n.y() * n.z() * sum_cov(4) + n.z() * n.z() * sum_cov(5)) /
-                         n_pts;
+    const Scalar noise = n.dot(acc.sumOfPointCovariances() * n) / n_pts;
     if (!(noise > Scalar(0))) return Coplanarity::kResidual;
     const Scalar t = h * h / (noise / n_pts + plane.signedDistanceVariance(m)) + n.dot(acc.scatter() * n) / noise;
     const auto dof = static_cast<int>(std::min<std::uint64_t>(acc.size(), 1u << 30));
