@@ -62,22 +62,29 @@ class Plane {
   Vector3 normal() const { return omega().normalized(); }
 
   /// Signed distance h(p) = (Ωᵀ(p − anchor) + δ)/‖Ω‖, metres; positive on the side n̂ points to.
-  Scalar signedDistance(const Vector3& p_world) const {
-    const Vector3 n = omega();
-    return (n.dot(p_world - anchor_) + params_(2)) / n.norm();
-  }
-
-  /// ∂h/∂(a, b, δ) of the signed distance h(p) at p_world (DESIGN §6):
+  /// Optionally, from the same Ω and ‖Ω‖, the unit normal and ∂h/∂(a, b, δ) (DESIGN §6):
   ///   ((u′ − h·a/‖Ω‖)/‖Ω‖, (v′ − h·b/‖Ω‖)/‖Ω‖, 1/‖Ω‖),  p′ = p − anchor in (u, v, w).
   /// (The paper and its code print x(1 − h/‖Ω‖²)/‖Ω‖, which is wrong unless h ≈ 0.)
-  Eigen::Matrix<Scalar, 1, 3> signedDistanceJacobian(const Vector3& p_world) const {
-    const auto idx = uvwIndices(axis_);
+  Scalar signedDistance(const Vector3& p_world, Eigen::Matrix<Scalar, 1, 3>* J_h_params = nullptr,
+                        Vector3* unit_normal = nullptr) const {
     const Vector3 n = omega();
-    const Scalar norm = n.norm();
+    const Scalar inv_norm = Scalar(1) / n.norm();
     const Vector3 d = p_world - anchor_;
-    const Scalar h = (n.dot(d) + params_(2)) / norm;
-    return Eigen::Matrix<Scalar, 1, 3>((d(idx[0]) - h * params_(0) / norm) / norm,
-                                       (d(idx[1]) - h * params_(1) / norm) / norm, Scalar(1) / norm);
+    const Scalar h = (n.dot(d) + params_(2)) * inv_norm;
+    if (J_h_params) {
+      const auto idx = uvwIndices(axis_);
+      *J_h_params << (d(idx[0]) - h * params_(0) * inv_norm) * inv_norm,
+          (d(idx[1]) - h * params_(1) * inv_norm) * inv_norm, inv_norm;
+    }
+    if (unit_normal) *unit_normal = n * inv_norm;
+    return h;
+  }
+
+  /// ∂h/∂(a, b, δ) of the signed distance at p_world (see signedDistance).
+  Eigen::Matrix<Scalar, 1, 3> signedDistanceJacobian(const Vector3& p_world) const {
+    Eigen::Matrix<Scalar, 1, 3> J;
+    signedDistance(p_world, &J);
+    return J;
   }
 
   /// Variance of h(p_world) from the plane's covariance (m²).

@@ -104,17 +104,17 @@ class PointToPlaneMatcher {
       if (!m || (!m->converged && !settings_.use_unconverged_planes)) return;
       // Value and variance first; the pose Jacobian only for a candidate the gate may keep.
       Residual r;
-      evaluateValue(*m->plane, R, p_world, cov_body, r);
+      const Vector3 a = evaluateValue(*m->plane, R, p_world, cov_body, r);
       Scalar gate_var = r.variance;
       if (cov_pose) {
-        evaluatePoseJacobian(p_body, R, r);
+        evaluatePoseJacobian(p_body, a, r);
         gate_var += (r.J_pose * (*cov_pose) * r.J_pose.transpose())(0, 0);
       }
       const Scalar z2 = r.h * r.h / gate_var;
       if (!(z2 < gate2)) return;  // two-sided: |h| beyond the gate on either side
       // Most likely plane: highest Gaussian density of h, i.e. smallest z² + log σ².
       if (best && !(z2 + std::log(gate_var / best_var) < best_z2)) return;
-      if (!cov_pose) evaluatePoseJacobian(p_body, R, r);
+      if (!cov_pose) evaluatePoseJacobian(p_body, a, r);
       r.plane = m->plane;
       r.father_id = m->father_id;
       r.converged_plane = m->converged;
@@ -170,33 +170,24 @@ class PointToPlaneMatcher {
   static Residual evaluate(const Plane<Scalar>& plane, const Vector3& p_body, const Matrix3& R_world_body,
                            const Vector3& p_world, const Matrix3& cov_body) {
     Residual r;
-    evaluateValue(plane, R_world_body, p_world, cov_body, r);
-    evaluatePoseJacobian(p_body, R_world_body, r);
+    evaluatePoseJacobian(p_body, evaluateValue(plane, R_world_body, p_world, cov_body, r), r);
     return r;
   }
 
  private:
-  /// h, n̂, ∂h/∂p_world, ∂h/∂(a, b, δ) and σ_h² into r.
-  static void evaluateValue(const Plane<Scalar>& plane, const Matrix3& R_world_body, const Vector3& p_world,
-                            const Matrix3& cov_body, Residual& r) {
-    const auto idx = uvwIndices(plane.mainAxis());
-    const Vector3 omega = plane.omega();
-    const Scalar inv_norm = Scalar(1) / omega.norm();
-    const Vector3 d = p_world - plane.anchor();
+  /// h, n̂, ∂h/∂p_world, ∂h/∂(a, b, δ) and σ_h² into r; returns a = Rᵀn̂ for the pose Jacobian.
+  static Vector3 evaluateValue(const Plane<Scalar>& plane, const Matrix3& R_world_body, const Vector3& p_world,
+                               const Matrix3& cov_body, Residual& r) {
     r.p_world = p_world;
-    r.normal_world = omega * inv_norm;
-    r.h = (omega.dot(d) + plane.delta()) * inv_norm;
+    r.h = plane.signedDistance(p_world, &r.J_plane, &r.normal_world);
     r.J_point_world = r.normal_world.transpose();
-    // ∂h/∂(a, b, δ) (DESIGN §6), as Plane::signedDistanceJacobian.
-    r.J_plane << (d(idx[0]) - r.h * plane.a() * inv_norm) * inv_norm, (d(idx[1]) - r.h * plane.b() * inv_norm) * inv_norm,
-        inv_norm;
     const Vector3 a = R_world_body.transpose() * r.normal_world;
     r.variance = (r.J_plane * plane.covariance() * r.J_plane.transpose())(0, 0) + a.dot(cov_body * a);
+    return a;
   }
 
-  /// ∂h/∂[δθ δt] into r (needs r.normal_world).
-  static void evaluatePoseJacobian(const Vector3& p_body, const Matrix3& R_world_body, Residual& r) {
-    const Vector3 a = R_world_body.transpose() * r.normal_world;
+  /// ∂h/∂[δθ δt] into r, from a = Rᵀn̂ (needs r.normal_world).
+  static void evaluatePoseJacobian(const Vector3& p_body, const Vector3& a, Residual& r) {
     r.J_pose.template leftCols<3>() = p_body.cross(a).transpose();
     r.J_pose.template rightCols<3>() = r.normal_world.transpose();
   }
