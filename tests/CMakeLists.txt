@@ -57,6 +57,12 @@ target_include_directories(vmpp_test_realdata PRIVATE ${CMAKE_CURRENT_SOURCE_DIR
 target_link_libraries(vmpp_test_realdata PRIVATE vmpp::vmpp Catch2::Catch2 Threads::Threads vmpp_project_warnings)
 add_test(NAME realdata_registration_pair
          COMMAND vmpp_test_realdata ${VMPP_SHARED_DATA_DIR}/registration_pair "[registration]")
+add_executable(vmpp_test_realdata_lo realdata/realdata_main.cpp realdata/test_vmpp_lo_balm.cpp)
+target_link_libraries(vmpp_test_realdata_lo PRIVATE Catch2::Catch2 vmpp_project_warnings)
+target_compile_definitions(vmpp_test_realdata_lo PRIVATE VMPP_LO_EXE="$<TARGET_FILE:vmpp_lo>")
+add_dependencies(vmpp_test_realdata_lo vmpp_lo)
+add_test(NAME realdata_vmpp_lo_balm COMMAND vmpp_test_realdata_lo ${VMPP_SHARED_DATA_DIR}/balm_dev)
+set_tests_properties(realdata_vmpp_lo_balm PROPERTIES SKIP_RETURN_CODE 77)
 add_test(NAME realdata_runner_skips_without_data COMMAND vmpp_test_realdata ${CMAKE_CURRENT_BINARY_DIR}/no_such_dataset)
 set_tests_properties(realdata_runner_skips_without_data PROPERTIES PASS_REGULAR_EXPRESSION "SKIPPED: dataset folder")
 set_tests_properties(realdata_registration_pair PROPERTIES SKIP_RETURN_CODE 77)

@@ -24,8 +24,8 @@ struct AlignSettings {
   /// Huber threshold on |h|/σ_h.
   double huber_k = 1.5;
   /// Stop when the update is below both.
-  double converged_rotation_rad = 1e-6;
-  double converged_translation_m = 1e-5;
+  double converged_rotation_rad = 1e-5;
+  double converged_translation_m = 1e-4;
 };
 
 struct AlignResult {

@@ -11,6 +11,7 @@
 #include <cstdio>
 #include <fstream>
 #include <iostream>
+#include <memory>
 #include <sstream>
 #include <string>
 #include <unordered_map>
@@ -22,39 +23,13 @@
 
 #include "datasets/kitti.hpp"
 #include "datasets/trajectory.hpp"
-#include "odometry/gauss_newton_aligner.hpp"
+#include "odometry/lidar_odometry.hpp"
+#include "odometry/voxel_grid.hpp"
 
 namespace {
 
 using Clock = std::chrono::steady_clock;
 double msSince(Clock::time_point t0) { return std::chrono::duration<double, std::milli>(Clock::now() - t0).count(); }
-
-/// Centroid of the points in each cell of a voxel grid (cell edge `leaf_m`), points beyond
-/// max_range_m or closer than min_range_m dropped.
-std::vector<Eigen::Vector3d> downsample(const std::vector<Eigen::Vector3f>& pts, double leaf_m, double min_range_m,
-                                        double max_range_m) {
-  struct Cell {
-    Eigen::Vector3d sum = Eigen::Vector3d::Zero();
-    int n = 0;
-  };
-  std::unordered_map<vmpp::VoxelKey, Cell, vmpp::VoxelKeyHash> cells;
-  cells.reserve(pts.size() / 4);
-  for (const auto& pf : pts) {
-    const Eigen::Vector3d p = pf.cast<double>();
-    const double r = p.norm();
-    if (!p.allFinite() || r < min_range_m || r > max_range_m) continue;
-    const auto k = vmpp::voxelKeyOf<double>(p, leaf_m);
-    if (!k) continue;
-    Cell& c = cells[*k];
-    c.sum += p;
-    ++c.n;
-  }
-  std::vector<Eigen::Vector3d> out;
-  out.reserve(cells.size());
-  for (const auto& [k, c] : cells) out.push_back(c.sum / c.n);
-  std::sort(out.begin(), out.end(), [](const auto& a, const auto& b) { return a.x() < b.x(); });  // deterministic
-  return out;
-}
 
 double percentile(std::vector<double> v, double q) {
   if (v.empty()) return 0.0;
@@ -68,9 +43,10 @@ int main(int argc, char** argv) {
   CLI::App app{"vmpp_lo: LiDAR-only odometry on the vmpp mergeable voxel map"};
   std::string kitti_dir, poses_path, out_path, summary_path, fusion = "exact";
   double leaf_m = 0.3, min_range_m = 0.5, max_range_m = 80.0;
-  vmpp::VoxelMapSettings<double> map_settings;
-  vmpp_examples::AlignSettings align;
-  bool no_merging = false;
+  vmpp_examples::LidarOdometrySettings lo;
+  auto& map_settings = lo.map;
+  auto& align = lo.align;
+  bool no_merging = false, verbose = false, single_resolution = false;
   app.add_option("--kitti", kitti_dir, "folder with velodyne/*.bin (and optionally poses.txt, times.txt)")->required();
   app.add_option("--poses", poses_path, "reference poses (KITTI format) for ATE/RPE; default DIR/poses.txt if present");
   app.add_option("--out", out_path, "write the estimated trajectory (TUM format)");
@@ -82,9 +58,15 @@ int main(int argc, char** argv) {
   app.add_option("--iterations", align.max_iterations, "Gauss-Newton iterations per scan")->check(CLI::PositiveNumber);
   app.add_option("--prior-rotation", align.prior_rotation_sigma_rad, "prediction uncertainty (rotation), rad");
   app.add_option("--prior-translation", align.prior_translation_sigma_m, "prediction uncertainty (translation), m");
+  app.add_option("--coarse-voxels", lo.coarse_voxels_m,
+                 "voxel sizes of the coarse maps aligned against first, coarsest first (empty: single resolution)");
+  app.add_flag("--single-resolution", single_resolution, "align against the fine map only (no coarse levels)");
+  app.add_option("--coarse-stride", lo.coarse_stride, "coarse levels use every n-th point")->check(CLI::PositiveNumber);
+  app.add_option("--coarse-iterations", lo.coarse_iterations, "iteration limit at each coarse level")->check(CLI::PositiveNumber);
   app.add_flag("--no-merging", no_merging, "keep every voxel's plane (no fathers)");
   app.add_option("--fusion", fusion, "father fusion: exact, information or trace")
       ->check(CLI::IsMember({"exact", "information", "trace"}));
+  app.add_flag("--verbose", verbose, "one diagnostic line per scan on stderr");
   CLI11_PARSE(app, argc, argv);
 
   try {
@@ -93,13 +75,11 @@ int main(int argc, char** argv) {
                           : fusion == "information" ? vmpp::FusionMode::kInformation
                                                     : vmpp::FusionMode::kTrace;
     const auto seq = vmpp_examples::openKittiSequence(kitti_dir, poses_path);
-    vmpp::VoxelMapd map(map_settings);
-    const vmpp::PointNoiseModeld noise;
-    const vmpp::PointToPlaneMatcher<double> matcher(map);
-
+    if (single_resolution) lo.coarse_voxels_m.clear();
+    vmpp_examples::LidarOdometry odom(lo);
     std::vector<Eigen::Isometry3d> est;
-    std::vector<double> ms_scan, ms_load, ms_down, ms_align, ms_insert;
-    std::size_t unsure = 0;
+    std::vector<double> ms_scan, ms_load, ms_down, ms_align;
+    std::size_t unsure = 0, retried = 0;
     const std::size_t n = seq.scan_files.size();
     for (std::size_t i = 0; i < n; ++i) {
       const auto t_scan = Clock::now();
@@ -107,28 +87,22 @@ int main(int argc, char** argv) {
       const auto raw = vmpp_examples::readKittiBin(seq.scan_files[i]);
       ms_load.push_back(msSince(t0));
       t0 = Clock::now();
-      const auto scan = downsample(raw, leaf_m, min_range_m, max_range_m);
+      const auto scan = vmpp_examples::voxelGridDownsample(raw, leaf_m, min_range_m, max_range_m);
       ms_down.push_back(msSince(t0));
 
-      Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
-      Eigen::Matrix<double, 6, 6> cov = Eigen::Matrix<double, 6, 6>::Zero();
       t0 = Clock::now();
-      if (i > 0) {
-        // Constant-velocity prediction.
-        const Eigen::Isometry3d motion = est.size() >= 2 ? est[i - 2].inverse() * est[i - 1] : Eigen::Isometry3d::Identity();
-        const auto res = vmpp_examples::alignToMap(matcher, scan, noise, est[i - 1] * motion, align);
-        T = res.T_world_body;
-        cov = res.covariance;
-        if (!res.converged || res.residuals < scan.size() / 5 || res.relative_min_information < 1e-4) ++unsure;
-      }
+      const auto r = odom.process(scan);
       ms_align.push_back(msSince(t0));
-      t0 = Clock::now();
-      map.insert(scan, T, noise, cov);
-      ms_insert.push_back(msSince(t0));
+      unsure += r.unsure ? 1 : 0;
+      retried += r.retried ? 1 : 0;
+      const Eigen::Isometry3d& T = r.T_world_body;
+      if (verbose)
+        std::fprintf(stderr, "\nscan %zu: %zu points, inliers %.3f, %d iterations%s%s\n", i, scan.size(),
+                     r.inlier_fraction, r.iterations, r.retried ? ", retried" : "", r.unsure ? ", UNSURE" : "");
       est.push_back(T);
       ms_scan.push_back(msSince(t_scan));
       std::fprintf(stderr, "\r[vmpp_lo] scan %zu/%zu  %.1f ms  fathers %zu  unsure %zu   ", i + 1, n, ms_scan.back(),
-                   map.stats().fathers, unsure);
+                   odom.map().stats().fathers, unsure);
     }
     std::fprintf(stderr, "\n");
 
@@ -140,7 +114,7 @@ int main(int argc, char** argv) {
     }
     rusage ru{};
     getrusage(RUSAGE_SELF, &ru);
-    const auto st = map.stats();
+    const auto st = odom.map().stats();
     std::ostringstream js;
     js.setf(std::ios::fixed);
     js.precision(4);
@@ -151,9 +125,9 @@ int main(int argc, char** argv) {
     }
     js << ", \"ms_per_scan_median\": " << percentile(ms_scan, 0.5) << ", \"ms_per_scan_p95\": " << percentile(ms_scan, 0.95)
        << ", \"ms_load_median\": " << percentile(ms_load, 0.5) << ", \"ms_downsample_median\": " << percentile(ms_down, 0.5)
-       << ", \"ms_align_median\": " << percentile(ms_align, 0.5) << ", \"ms_insert_median\": " << percentile(ms_insert, 0.5)
+       << ", \"ms_register_median\": " << percentile(ms_align, 0.5)
        << ", \"peak_rss_mb\": " << double(ru.ru_maxrss) / 1024.0 << ", \"fathers\": " << st.fathers
-       << ", \"planar_voxels\": " << st.planar_voxels << ", \"unsure_scans\": " << unsure
+       << ", \"planar_voxels\": " << st.planar_voxels << ", \"unsure_scans\": " << unsure << ", \"retried_scans\": " << retried
        << ", \"merging\": " << (no_merging ? "false" : "true") << ", \"fusion\": \"" << fusion << "\"}";
     if (!summary_path.empty()) {
       std::ofstream sf(summary_path);

@@ -1,0 +1,175 @@
+// vmpp examples — LiDAR-only odometry front end on vmpp maps: constant-velocity prediction, then
+// coarse-to-fine alignment (coarse VoxelMaps of larger voxels first, then the fine map), and a
+// re-initialisation when the track looks lost.
+//
+// Why coarse-to-fine: a point can only be associated with a plane of its own voxel (or a face
+// neighbour), so a single-resolution Gauss–Newton converges only when the prediction is within about
+// one voxel at the scan's range — at 6 m a 5° prediction error already moves points 0.5 m. Coarse maps
+// (2 m, 1 m) give a basin several times wider, the fine map (0.5 m) the accuracy. Each level is an
+// ordinary VoxelMap fed the same registered scans.
+//
+// Why re-initialisation: when even the coarse basin is missed (a sudden turn after a slow scan) the
+// alignment ends with a low inlier fraction or without converging. Then the scan is aligned again from
+// two further seeds — no motion and doubled motion — with doubled prior uncertainty, and the result
+// with most inliers is kept. The scan is reported as retried, and as unsure when the result is still
+// poor (few inliers, no convergence, or a degenerate information matrix).
+#pragma once
+
+#include <algorithm>
+#include <cstddef>
+#include <memory>
+#include <stdexcept>
+#include <vector>
+
+#include <Eigen/Geometry>
+
+#include <vmpp/map/voxel_map.hpp>
+#include <vmpp/residual/point_to_plane.hpp>
+
+#include "odometry/gauss_newton_aligner.hpp"
+
+namespace vmpp_examples {
+
+struct LidarOdometrySettings {
+  vmpp::VoxelMapSettings<double> map;   ///< the fine map (its voxel_size_m is the fine level)
+  AlignSettings align;                  ///< fine-level alignment; coarse levels derive from it
+  /// Voxel sizes of the coarse maps, coarsest first; empty gives single-resolution alignment.
+  std::vector<double> coarse_voxels_m{2.0, 1.0};
+  /// Coarse levels use every n-th point of the scan.
+  std::size_t coarse_stride = 4;
+  /// Iteration limit at each coarse level.
+  int coarse_iterations = 5;
+  /// The prior sigma at coarse level l (of L) is the fine prior times 2^(L−l).
+  /// The fine level after coarse levels starts from this fraction of the prior sigma.
+  double fine_prior_scale = 0.5;
+  /// Re-initialise when the inlier fraction is below this fraction of the median so far.
+  double retry_inlier_ratio = 0.8;
+  /// A scan is reported unsure below this inlier fraction or this relative minimum information.
+  double unsure_inlier_fraction = 0.2;
+  double unsure_relative_information = 1e-4;
+
+  void validate() const {
+    map.validate();
+    for (const double v : coarse_voxels_m)
+      if (!(v > map.voxel_size_m))
+        throw std::invalid_argument("LidarOdometrySettings::coarse_voxels_m must all exceed the fine voxel size");
+    if (!std::is_sorted(coarse_voxels_m.rbegin(), coarse_voxels_m.rend()))
+      throw std::invalid_argument("LidarOdometrySettings::coarse_voxels_m must be ordered coarsest first");
+    if (coarse_stride == 0) throw std::invalid_argument("LidarOdometrySettings::coarse_stride must be >= 1");
+    if (coarse_iterations < 1) throw std::invalid_argument("LidarOdometrySettings::coarse_iterations must be >= 1");
+    if (!(fine_prior_scale > 0.0)) throw std::invalid_argument("LidarOdometrySettings::fine_prior_scale must be > 0");
+  }
+};
+
+struct ScanResult {
+  Eigen::Isometry3d T_world_body = Eigen::Isometry3d::Identity();
+  Eigen::Matrix<double, 6, 6> covariance = Eigen::Matrix<double, 6, 6>::Zero();  ///< [δθ δt]
+  double inlier_fraction = 1.0;  ///< residuals kept at the last fine iteration / points
+  int iterations = 0;            ///< fine-level iterations of the kept result
+  bool retried = false;
+  bool unsure = false;
+};
+
+class LidarOdometry {
+ public:
+  explicit LidarOdometry(const LidarOdometrySettings& s = {}) : s_(s) {
+    s_.validate();
+    fine_ = std::make_unique<vmpp::VoxelMapd>(s_.map);
+    fine_matcher_ = std::make_unique<vmpp::PointToPlaneMatcher<double>>(*fine_);
+    for (const double v : s_.coarse_voxels_m) {
+      auto ms = s_.map;
+      ms.voxel_size_m = v;
+      coarse_.push_back(std::make_unique<vmpp::VoxelMapd>(ms));
+      coarse_matchers_.push_back(std::make_unique<vmpp::PointToPlaneMatcher<double>>(*coarse_.back()));
+    }
+  }
+
+  /// Registers one body-frame scan (already down-sampled) and inserts it into the maps.
+  ScanResult process(const std::vector<Eigen::Vector3d>& scan_body) {
+    ScanResult out;
+    if (!poses_.empty() && !scan_body.empty()) {
+      const Eigen::Isometry3d last = poses_.back();
+      const Eigen::Isometry3d motion =
+          poses_.size() >= 2 ? poses_[poses_.size() - 2].inverse() * last : Eigen::Isometry3d::Identity();
+      sparse_.clear();
+      for (std::size_t k = 0; k < scan_body.size(); k += s_.coarse_stride) sparse_.push_back(scan_body[k]);
+
+      AlignResult res = coarseToFine(scan_body, last * motion, 1.0);
+      double frac = double(res.residuals) / double(scan_body.size());
+      if (!res.converged || (!fractions_.empty() && frac < s_.retry_inlier_ratio * median(fractions_))) {
+        out.retried = true;
+        for (const Eigen::Isometry3d& seed : {last, Eigen::Isometry3d(last * motion * motion)}) {
+          AlignResult r = coarseToFine(scan_body, seed, 2.0);
+          if (r.converged && r.residuals > res.residuals) res = r;
+        }
+        frac = double(res.residuals) / double(scan_body.size());
+      }
+      fractions_.push_back(frac);
+      out.T_world_body = res.T_world_body;
+      out.covariance = res.covariance;
+      out.inlier_fraction = frac;
+      out.iterations = res.iterations;
+      out.unsure = !res.converged || frac < s_.unsure_inlier_fraction ||
+                   res.relative_min_information < s_.unsure_relative_information;
+    } else if (!poses_.empty()) {  // empty scan: keep the constant-velocity prediction, flag it
+      const Eigen::Isometry3d motion =
+          poses_.size() >= 2 ? poses_[poses_.size() - 2].inverse() * poses_.back() : Eigen::Isometry3d::Identity();
+      out.T_world_body = poses_.back() * motion;
+      out.unsure = true;
+      out.inlier_fraction = 0.0;
+    }
+    // The first scan defines the world frame (identity, exact).
+    insert(scan_body, out.T_world_body, out.covariance);
+    poses_.push_back(out.T_world_body);
+    return out;
+  }
+
+  const vmpp::VoxelMapd& map() const { return *fine_; }
+  const std::vector<Eigen::Isometry3d>& poses() const { return poses_; }
+  const LidarOdometrySettings& settings() const { return s_; }
+  const vmpp::PointNoiseModeld& noise() const { return noise_; }
+
+ private:
+  static double median(std::vector<double> v) {
+    std::nth_element(v.begin(), v.begin() + static_cast<std::ptrdiff_t>(v.size() / 2), v.end());
+    return v[v.size() / 2];
+  }
+
+  AlignResult coarseToFine(const std::vector<Eigen::Vector3d>& scan, Eigen::Isometry3d T, double widen) const {
+    AlignSettings a = s_.align;
+    a.max_iterations = std::min(s_.align.max_iterations, s_.coarse_iterations);
+    a.converged_rotation_rad = 100 * s_.align.converged_rotation_rad;
+    a.converged_translation_m = 100 * s_.align.converged_translation_m;
+    const std::size_t L = coarse_matchers_.size();
+    for (std::size_t l = 0; l < L; ++l) {
+      const double f = widen * double(std::size_t{1} << (L - l));
+      a.prior_rotation_sigma_rad = s_.align.prior_rotation_sigma_rad * f;
+      a.prior_translation_sigma_m = s_.align.prior_translation_sigma_m * f;
+      T = alignToMap(*coarse_matchers_[l], sparse_, noise_, T, a).T_world_body;
+    }
+    AlignSettings fine = s_.align;
+    if (L > 0) {
+      fine.prior_rotation_sigma_rad *= s_.fine_prior_scale * widen;
+      fine.prior_translation_sigma_m *= s_.fine_prior_scale * widen;
+    }
+    return alignToMap(*fine_matcher_, scan, noise_, T, fine);
+  }
+
+  void insert(const std::vector<Eigen::Vector3d>& scan, const Eigen::Isometry3d& T,
+              const Eigen::Matrix<double, 6, 6>& cov) {
+    fine_->insert(scan, T, noise_, cov);
+    for (auto& m : coarse_) m->insert(scan, T, noise_, cov);
+  }
+
+  LidarOdometrySettings s_;
+  vmpp::PointNoiseModeld noise_;
+  std::unique_ptr<vmpp::VoxelMapd> fine_;
+  std::unique_ptr<vmpp::PointToPlaneMatcher<double>> fine_matcher_;
+  std::vector<std::unique_ptr<vmpp::VoxelMapd>> coarse_;
+  std::vector<std::unique_ptr<vmpp::PointToPlaneMatcher<double>>> coarse_matchers_;
+  std::vector<Eigen::Isometry3d> poses_;
+  std::vector<double> fractions_;
+  std::vector<Eigen::Vector3d> sparse_;
+};
+
+}  // namespace vmpp_examples
