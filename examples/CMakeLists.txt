@@ -2,6 +2,7 @@
 add_subdirectory(minimal)
 add_subdirectory(ceres)
 add_subdirectory(odometry)
+add_subdirectory(sim)
 set(VMPP_HAVE_CERES ${VMPP_HAVE_CERES} PARENT_SCOPE)
 
 # The usage snippet in README.md is compiled (and run by ctest) so that it cannot rot: it is the text

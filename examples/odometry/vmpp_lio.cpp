@@ -1,0 +1,172 @@
+// vmpp_lio — LiDAR-inertial odometry (IESKF) on the vmpp map.
+//
+//   vmpp_lio                                   simulated corridor, spinning LiDAR, demo outputs
+//   vmpp_lio --scene street --lidar rosette    another simulated scene / sensor, in memory
+//   vmpp_lio --kitti DIR                       a sequence written by vmpp_sim (or the same layout)
+//
+// Prints a progress line while it runs and, as its last line, a one-line JSON summary (ATE, end
+// drift, time per scan, peak RSS, fathers). Writes the trajectory (TUM), the ground truth, the map's
+// converged voxels, and — with --plot, on by default without arguments — a PNG made by
+// plot_lio.py (python3-matplotlib).
+#include <sys/resource.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cstdio>
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <iostream>
+#include <sstream>
+#include <string>
+#include <vector>
+
+#include <CLI/CLI.hpp>
+
+#include <vmpp/vmpp.hpp>
+
+#include "datasets/trajectory.hpp"
+#include "odometry/lidar_inertial_odometry.hpp"
+#include "sim/sequence_io.hpp"
+#include "sim/simulator.hpp"
+
+namespace {
+using Clock = std::chrono::steady_clock;
+double msSince(Clock::time_point t0) { return std::chrono::duration<double, std::milli>(Clock::now() - t0).count(); }
+double percentile(std::vector<double> v, double q) {
+  if (v.empty()) return 0.0;
+  std::sort(v.begin(), v.end());
+  return v[std::min(v.size() - 1, static_cast<std::size_t>(q * double(v.size() - 1) + 0.5))];
+}
+}  // namespace
+
+int main(int argc, char** argv) {
+  CLI::App app{"vmpp_lio: LiDAR-inertial odometry (IESKF) on the vmpp mergeable voxel map"};
+  std::string scene = "corridor", lidar = "spinning", kitti_dir, out_path = "vmpp_lio_trajectory.tum", summary_path,
+              plot_path, fusion = "exact", map_csv = "vmpp_lio_map.csv", gt_path = "vmpp_lio_ground_truth.tum";
+  unsigned seed = 1;
+  double duration_s = 0;
+  bool no_merging = false, no_plot = false;
+  vmpp_examples::LioSettings lio;
+  app.add_option("--scene", scene, "simulated scene: corridor, street, forest, dynamic")
+      ->check(CLI::IsMember({"corridor", "street", "forest", "dynamic"}));
+  app.add_option("--lidar", lidar, "simulated LiDAR: spinning, rosette")->check(CLI::IsMember({"spinning", "rosette"}));
+  app.add_option("--seed", seed, "simulation seed");
+  app.add_option("--duration", duration_s, "simulate only the first seconds (0: whole path)")->check(CLI::NonNegativeNumber);
+  app.add_option("--kitti", kitti_dir, "read a sequence written by vmpp_sim instead of simulating");
+  app.add_option("--out", out_path, "estimated trajectory (TUM)");
+  app.add_option("--ground-truth-out", gt_path, "ground truth at the scan ends (TUM)");
+  app.add_option("--map-out", map_csv, "converged voxels: centre and father id (CSV)");
+  app.add_option("--summary", summary_path, "also write the JSON summary to this file");
+  app.add_option("--plot", plot_path, "PNG: trajectory against ground truth and a top view of the fathers");
+  app.add_flag("--no-plot", no_plot, "do not make the PNG");
+  app.add_option("--voxel-size", lio.map.voxel_size_m, "map voxel size, m")->check(CLI::PositiveNumber);
+  app.add_option("--downsample", lio.downsample_leaf_m, "voxel-grid leaf for each scan, m")->check(CLI::PositiveNumber);
+  app.add_option("--iterations", lio.max_iterations, "IESKF iterations per scan")->check(CLI::PositiveNumber);
+  app.add_flag("--no-merging", no_merging, "keep every voxel's plane (no fathers)");
+  app.add_option("--fusion", fusion, "father fusion: exact, information or trace")
+      ->check(CLI::IsMember({"exact", "information", "trace"}));
+  CLI11_PARSE(app, argc, argv);
+  if (argc == 1) plot_path = "vmpp_lio_demo.png";
+  if (no_plot) plot_path.clear();
+
+  try {
+    lio.map.merging = !no_merging;
+    lio.map.fusion = fusion == "exact" ? vmpp::FusionMode::kExact
+                     : fusion == "information" ? vmpp::FusionMode::kInformation
+                                               : vmpp::FusionMode::kTrace;
+    vmpp_sim::Sequence seq;
+    if (!kitti_dir.empty()) {
+      seq = vmpp_sim::readSequence(kitti_dir);
+    } else {
+      vmpp_sim::SimSettings ss;
+      ss.scene = scene;
+      ss.lidar = vmpp_sim::lidarTypeFromName(lidar);
+      ss.seed = seed;
+      ss.duration_s = duration_s;
+      seq = vmpp_sim::simulateLazy(ss);
+    }
+    lio.T_body_lidar = seq.T_body_lidar;
+    vmpp_examples::LidarInertialOdometry odom(lio);
+
+    std::vector<double> times, ms_scan, ms_sim;
+    std::vector<Eigen::Isometry3d> est, gt;
+    std::size_t unsure = 0, imu_next = 0;
+    const std::size_t n = seq.scanCount();
+    for (std::size_t i = 0; i < n; ++i) {
+      auto t0 = Clock::now();
+      const vmpp_sim::SimulatedScan scan = seq.scan(i);
+      ms_sim.push_back(msSince(t0));
+      t0 = Clock::now();
+      while (imu_next < seq.imu.size() && seq.imu[imu_next].t <= scan.t_end + 1e-9) {
+        const auto& m = seq.imu[imu_next++];
+        odom.addImu({m.t, m.gyro_radps, m.acc_mps2});
+      }
+      const auto r = odom.processScan(scan.points_lidar, scan.dt_s, scan.t_start, scan.t_end);
+      ms_scan.push_back(msSince(t0));
+      if (!r.initialised) continue;
+      unsure += r.unsure ? 1 : 0;
+      times.push_back(r.t);
+      est.push_back(r.T_world_body);
+      if (seq.hasGroundTruth()) gt.push_back(seq.groundTruth(r.t));
+      std::fprintf(stderr, "\r[vmpp_lio] scan %zu/%zu  %.1f ms  fathers %zu  unsure %zu   ", i + 1, n, ms_scan.back(),
+                   odom.map().stats().fathers, unsure);
+    }
+    std::fprintf(stderr, "\n");
+    if (est.size() < 3) throw std::runtime_error("fewer than 3 scans after the IMU initialisation");
+
+    if (!out_path.empty()) vmpp_examples::writeTum(out_path, times, est);
+    if (!gt.empty() && !gt_path.empty()) vmpp_examples::writeTum(gt_path, times, gt);
+    if (!map_csv.empty()) {
+      std::ofstream mf(map_csv);
+      mf << "x,y,z,father\n";
+      const double vs = odom.map().settings().voxel_size_m;
+      odom.map().forEachConvergedVoxel([&](std::uint32_t, const vmpp::VoxelKey& k, std::uint32_t father) {
+        const Eigen::Vector3d c = k.centre<double>(vs);
+        mf << c.x() << ',' << c.y() << ',' << c.z() << ',' << father << '\n';
+      });
+      if (!mf) throw std::runtime_error(map_csv + ": cannot write");
+    }
+
+    rusage ru{};
+    getrusage(RUSAGE_SELF, &ru);
+    const auto st = odom.map().stats();
+    std::ostringstream js;
+    js.setf(std::ios::fixed);
+    js.precision(4);
+    js << "{\"scans\": " << est.size();
+    if (!gt.empty()) {
+      double route = 0;
+      for (std::size_t k = 1; k < gt.size(); ++k) route += (gt[k].translation() - gt[k - 1].translation()).norm();
+      const Eigen::Isometry3d rel_gt = gt.front().inverse() * gt.back(), rel_est = est.front().inverse() * est.back();
+      const double end_err = (rel_gt.inverse() * rel_est).translation().norm();
+      js << ", \"ate_rmse_m\": " << vmpp_examples::computeAte(est, gt).rmse_m
+         << ", \"rpe_rmse_m\": " << vmpp_examples::computeRpe(est, gt).translation_rmse_m
+         << ", \"end_drift_pct\": " << 100.0 * end_err / std::max(route, 1e-9) << ", \"route_m\": " << route;
+    }
+    js << ", \"ms_per_scan_median\": " << percentile(ms_scan, 0.5) << ", \"ms_per_scan_p95\": " << percentile(ms_scan, 0.95)
+       << ", \"ms_simulate_median\": " << percentile(ms_sim, 0.5) << ", \"peak_rss_mb\": " << double(ru.ru_maxrss) / 1024.0
+       << ", \"fathers\": " << st.fathers << ", \"planar_voxels\": " << st.planar_voxels << ", \"unsure_scans\": " << unsure
+       << ", \"scene\": \"" << (kitti_dir.empty() ? scene : std::string("kitti")) << "\", \"lidar\": \"" << lidar
+       << "\", \"merging\": " << (no_merging ? "false" : "true") << ", \"fusion\": \"" << fusion << "\"}";
+    if (!summary_path.empty()) {
+      std::ofstream sf(summary_path);
+      sf << js.str() << '\n';
+      if (!sf) throw std::runtime_error(summary_path + ": cannot write the summary");
+    }
+    if (!plot_path.empty()) {
+      const std::string script = std::string(VMPP_EXAMPLES_DIR) + "/odometry/plot_lio.py";
+      const std::string cmd = "/usr/bin/python3 " + script + " --trajectory " + out_path + " --ground-truth " + gt_path +
+                              " --map " + map_csv + " --out " + plot_path;
+      if (std::system(cmd.c_str()) != 0)
+        std::fprintf(stderr, "vmpp_lio: the plot failed (needs /usr/bin/python3 with python3-matplotlib): %s\n", cmd.c_str());
+      else
+        std::fprintf(stderr, "vmpp_lio: wrote %s, %s and %s\n", plot_path.c_str(), out_path.c_str(), map_csv.c_str());
+    }
+    std::cout << js.str() << std::endl;
+    return 0;
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "vmpp_lio: %s\n", e.what());
+    return 2;
+  }
+}

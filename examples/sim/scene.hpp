@@ -1,0 +1,137 @@
+// vmpp examples — simulated scenes made of analytic primitives, and ray casting against them.
+// Primitives: axis-aligned boxes (walls, buildings, clutter, and a door that can move), vertical
+// cylinders (poles, trunks) and a ground height field z = A·sin(kx x)·sin(ky y) (flat when A = 0).
+#pragma once
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <vector>
+
+#include <Eigen/Core>
+
+namespace vmpp_sim {
+
+struct Box {
+  Eigen::Vector3d lo, hi;
+  /// A moving box (the dynamic scene's door): offset(t) = clamp((t − t_start)/duration, 0, 1)·travel.
+  Eigen::Vector3d travel = Eigen::Vector3d::Zero();
+  double move_start_s = 0, move_duration_s = 1;
+  Eigen::Vector3d offset(double t) const {
+    if (travel.isZero()) return Eigen::Vector3d::Zero();
+    return std::clamp((t - move_start_s) / move_duration_s, 0.0, 1.0) * travel;
+  }
+};
+
+struct Cylinder {
+  Eigen::Vector2d centre;
+  double radius = 0.2, z_lo = 0, z_hi = 3;
+};
+
+struct Ground {
+  bool present = true;
+  double amplitude_m = 0, kx = 0.1, ky = 0.13;
+  double height(double x, double y) const { return amplitude_m * std::sin(kx * x) * std::sin(ky * y); }
+};
+
+struct Scene {
+  std::vector<Box> boxes;
+  std::vector<Cylinder> cylinders;
+  Ground ground;
+  bool has_ceiling = false;
+  double ceiling_z = 3.0;
+
+  /// Distance along the unit ray o + t·d to the first surface within (t_min, t_max), or +∞.
+  /// `candidates_*` restrict the search to primitives near the sensor (see cull()).
+  double cast(const Eigen::Vector3d& o, const Eigen::Vector3d& d, double t_min, double t_max, double time_s,
+              const std::vector<int>& box_ids, const std::vector<int>& cyl_ids) const {
+    double best = t_max;
+    for (const int i : box_ids) {
+      const Box& b = boxes[static_cast<std::size_t>(i)];
+      const Eigen::Vector3d off = b.offset(time_s);
+      double t0 = t_min, t1 = best;
+      bool hit = true;
+      for (int a = 0; a < 3 && hit; ++a) {
+        const double lo = b.lo(a) + off(a), hi = b.hi(a) + off(a);
+        if (std::abs(d(a)) < 1e-12) {
+          if (o(a) < lo || o(a) > hi) hit = false;
+          continue;
+        }
+        double ta = (lo - o(a)) / d(a), tb = (hi - o(a)) / d(a);
+        if (ta > tb) std::swap(ta, tb);
+        t0 = std::max(t0, ta);
+        t1 = std::min(t1, tb);
+        if (t0 > t1) hit = false;
+      }
+      if (hit && t0 > t_min && t0 < best) best = t0;
+    }
+    for (const int i : cyl_ids) {
+      const Cylinder& c = cylinders[static_cast<std::size_t>(i)];
+      const double ox = o.x() - c.centre.x(), oy = o.y() - c.centre.y();
+      const double A = d.x() * d.x() + d.y() * d.y();
+      if (A < 1e-12) continue;
+      const double B = 2 * (ox * d.x() + oy * d.y()), C = ox * ox + oy * oy - c.radius * c.radius;
+      const double disc = B * B - 4 * A * C;
+      if (disc < 0) continue;
+      const double t = (-B - std::sqrt(disc)) / (2 * A);
+      if (t <= t_min || t >= best) continue;
+      const double z = o.z() + t * d.z();
+      if (z >= c.z_lo && z <= c.z_hi) best = t;
+    }
+    if (has_ceiling && d.z() > 1e-9) {
+      const double t = (ceiling_z - o.z()) / d.z();
+      if (t > t_min && t < best) best = t;
+    }
+    if (ground.present && d.z() < 0) best = std::min(best, castGround(o, d, t_min, best));
+    return best;
+  }
+
+  /// Indices of the primitives that can be hit within `range_m` of `o` (horizontal distance).
+  void cull(const Eigen::Vector3d& o, double range_m, std::vector<int>& box_ids, std::vector<int>& cyl_ids) const {
+    box_ids.clear();
+    cyl_ids.clear();
+    for (std::size_t i = 0; i < boxes.size(); ++i) {
+      const Box& b = boxes[i];
+      const Eigen::Vector3d lo = b.lo + b.travel.cwiseMin(Eigen::Vector3d::Zero()),
+                            hi = b.hi + b.travel.cwiseMax(Eigen::Vector3d::Zero());
+      const double dx = std::max({lo.x() - o.x(), 0.0, o.x() - hi.x()});
+      const double dy = std::max({lo.y() - o.y(), 0.0, o.y() - hi.y()});
+      if (dx * dx + dy * dy < range_m * range_m) box_ids.push_back(static_cast<int>(i));
+    }
+    for (std::size_t i = 0; i < cylinders.size(); ++i)
+      if ((cylinders[i].centre - o.head<2>()).norm() < range_m + cylinders[i].radius) cyl_ids.push_back(static_cast<int>(i));
+  }
+
+ private:
+  double castGround(const Eigen::Vector3d& o, const Eigen::Vector3d& d, double t_min, double t_max) const {
+    const auto f = [&](double t) {
+      const Eigen::Vector3d p = o + t * d;
+      return p.z() - ground.height(p.x(), p.y());
+    };
+    if (ground.amplitude_m == 0) {
+      const double t = -o.z() / d.z();
+      return t > t_min && t < t_max ? t : t_max;
+    }
+    // March in steps bounded by the height field's slope, then bisect.
+    const double step = 0.25;
+    double ta = t_min, fa = f(ta);
+    if (fa <= 0) return t_max;
+    for (double tb = t_min + step; ta < t_max; tb += step) {
+      tb = std::min(tb, t_max);
+      const double fb = f(tb);
+      if (fb <= 0) {
+        for (int k = 0; k < 40; ++k) {
+          const double tm = (ta + tb) / 2;
+          (f(tm) > 0 ? ta : tb) = tm;
+        }
+        return (ta + tb) / 2;
+      }
+      ta = tb;
+      fa = fb;
+      if (tb >= t_max) break;
+    }
+    return t_max;
+  }
+};
+
+}  // namespace vmpp_sim
