@@ -21,7 +21,8 @@ vmpp_add_test(vmpp_test_core core/test_point_noise_model.cpp core/test_plane.cpp
 vmpp_add_test(vmpp_test_map map/test_voxel_key.cpp map/test_plane_forest.cpp map/test_voxel_hash_table.cpp
               map/test_voxel_map.cpp)
 vmpp_add_test(vmpp_test_residual residual/test_point_to_plane.cpp)
-vmpp_add_test(vmpp_test_examples examples/test_ply_reader.cpp examples/test_pcd_reader.cpp examples/test_datasets.cpp)
+vmpp_add_test(vmpp_test_examples examples/test_ply_reader.cpp examples/test_pcd_reader.cpp examples/test_datasets.cpp
+              examples/test_ieskf.cpp)
 target_include_directories(vmpp_test_examples PRIVATE ${PROJECT_SOURCE_DIR}/examples)
 file(MAKE_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR}/scratch)
 target_compile_definitions(vmpp_test_examples PRIVATE VMPP_TEST_SCRATCH_DIR="${CMAKE_CURRENT_BINARY_DIR}/scratch")

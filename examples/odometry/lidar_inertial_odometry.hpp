@@ -5,8 +5,6 @@
 #pragma once
 
 #include <algorithm>
-#include <cstdio>
-#include <cstdlib>
 #include <cmath>
 #include <deque>
 #include <memory>
@@ -18,6 +16,7 @@
 #include <vmpp/map/voxel_map.hpp>
 #include <vmpp/residual/point_to_plane.hpp>
 
+#include "odometry/deskew.hpp"
 #include "odometry/ieskf.hpp"
 #include "odometry/voxel_grid.hpp"
 
@@ -122,36 +121,32 @@ class LidarInertialOdometry {
       while (imu_.size() > 2 && imu_[1].t <= t_) imu_.pop_front();
     }
     // 2. De-skew every point to the body frame at t_end, then down-sample.
-    deskewed_.clear();
-    deskewed_.reserve(points_lidar.size());
-    const Eigen::Isometry3d T_end_inv = x_.pose().inverse();
+    // The pose at time t from the propagated state before it (IMU interval kept constant within).
     std::size_t j = 0;
-    std::vector<std::size_t> order(points_lidar.size());
-    for (std::size_t i = 0; i < order.size(); ++i) order[i] = i;
-    std::sort(order.begin(), order.end(), [&](std::size_t a, std::size_t b) { return dt_s[a] < dt_s[b]; });
-    for (const std::size_t i : order) {
-      if (!points_lidar[i].allFinite()) continue;
-      const double t = t_start + double(dt_s[i]);
+    const auto pose_at = [&](double t) {
+      if (t < states_[j].t) j = 0;
       while (j + 1 < states_.size() && states_[j + 1].t <= t) ++j;
       const Sample& st = states_[j];
       const double tau = t - st.t;
       const Eigen::Vector3d w = st.gyro - st.x.bg, acc_w = st.x.R * (st.acc - st.x.ba) + st.x.g;
-      const Eigen::Matrix3d R = st.x.R * vmpp::so3Exp<double>(w * tau);
-      const Eigen::Vector3d p = st.x.p + st.x.v * tau + 0.5 * acc_w * tau * tau;
-      const Eigen::Vector3d p_body = s_.T_body_lidar * points_lidar[i].cast<double>();
-      deskewed_.push_back(T_end_inv * (R * p_body + p));
-    }
+      Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
+      T.linear() = st.x.R * vmpp::so3Exp<double>(w * tau);
+      T.translation() = st.x.p + st.x.v * tau + 0.5 * acc_w * tau * tau;
+      return T * s_.T_body_lidar;  // the LiDAR's pose: points are in the LiDAR frame
+    };
+    deskewed_ = deskew(points_lidar, dt_s, t_start, pose_at, x_.pose());
     const auto scan = downsampleBody(deskewed_);
     out.points = scan.size();
     // 3. Iterated update.
     const NavState prior = x_;
-    const Matrix18d P_inv = P_.inverse();
+    const Matrix18d I18 = Matrix18d::Identity();
+    const Matrix18d P_inv = P_.ldlt().solve(I18);
     NavState xk = x_;
     Matrix18d A = P_inv;
     std::vector<vmpp::PointToPlaneResidual<double>> res;
     for (int it = 0; it < s_.max_iterations; ++it) {
       out.iterations = it + 1;
-      const Eigen::Matrix<double, 6, 6> cov_gate = (A.inverse()).topLeftCorner<6, 6>();
+      const Eigen::Matrix<double, 6, 6> cov_gate = A.ldlt().solve(I18).topLeftCorner<6, 6>();
       matcher_->matchAll(scan, xk.pose(), noise_, res, &cov_gate);
       out.residuals = res.size();
       Eigen::Matrix<double, 6, 6> HtWH = Eigen::Matrix<double, 6, 6>::Zero();
@@ -173,9 +168,8 @@ class LidarInertialOdometry {
       if (delta.head<3>().norm() < s_.converged_rotation_rad && delta.segment<3>(3).norm() < s_.converged_translation_m)
         break;
     }
-    if (std::getenv("VMPP_LIO_DEBUG")) std::fprintf(stderr, "\nt %.2f pts %zu res %zu it %d dpos %.4f %.4f %.4f v %.3f %.3f %.3f ba %.3f %.3f %.3f\n", t_end, scan.size(), out.residuals, out.iterations, (xk.p-prior.p).x(), (xk.p-prior.p).y(), (xk.p-prior.p).z(), xk.v.x(), xk.v.y(), xk.v.z(), xk.ba.x(), xk.ba.y(), xk.ba.z());
     x_ = xk;
-    P_ = A.inverse();
+    P_ = A.ldlt().solve(I18);
     P_ = 0.5 * (P_ + P_.transpose());
     out.T_world_body = x_.pose();
     out.cov_pose = P_.topLeftCorner<6, 6>();

@@ -409,8 +409,9 @@ TEMPLATE_TEST_CASE("degenerate input gives no fit and rejected points leave the 
   CHECK(fresh.add(V(1, 1, 1), cov));
   CHECK(fresh.anchor() == V(1, 1, 1));
 
-  // Nearly degenerate random sets: a fit is either absent or finite, never NaN.
+  // Nearly degenerate random sets: a fit is either absent or finite with a usable covariance.
   auto rng = vmpp_test::makeRng(35);
+  int ill_determined = 0;
   for (int trial = 0; trial < 300; ++trial) {
     vmpp::PlaneAccumulator<S> a;
     const double spread = std::pow(10.0, vmpp_test::uniform(rng, -12, 0));
@@ -424,8 +425,19 @@ TEMPLATE_TEST_CASE("degenerate input gives no fit and rejected points leave the 
     if (f) {
       CHECK(f->plane.params().allFinite());
       CHECK(f->plane.covariance().allFinite());
+      // Usable covariance: slope variance bounded, so quadratic forms keep their sign.
+      CHECK(std::max(f->plane.covariance()(0, 0), f->plane.covariance()(1, 1)) <= S(1));
+      const vmpp::Vec3<S> j = vmpp_test::unitVec(rng).cast<S>();
+      CHECK(j.dot(f->plane.covariance() * j) >= S(-1e-6));
     }
+    vmpp::PlaneFitSettings<S> no_guard;
+    no_guard.max_slope_variance = std::numeric_limits<S>::max();
+    const auto g = a.fit(no_guard);
+    if (g && std::max(g->plane.covariance()(0, 0), g->plane.covariance()(1, 1)) > S(1)) ++ill_determined;
   }
+  // The sweep does produce the ill-determined fits the guard removes.
+  INFO("fits with slope variance > 1 without the guard: " << ill_determined);
+  CHECK(ill_determined > 0);
 }
 
 TEST_CASE("fit settings are validated and a forced main axis is honoured", "[accumulator][settings]") {
@@ -438,6 +450,9 @@ TEST_CASE("fit settings are validated and a forced main axis is honoured", "[acc
   s = {};
   s.degenerate_eigenvalue_ratio = 2;
   CHECK_THROWS_WITH(s.validate(), Catch::Contains("degenerate_eigenvalue_ratio"));
+  s = {};
+  s.max_slope_variance = 0;
+  CHECK_THROWS_WITH(s.validate(), Catch::Contains("max_slope_variance"));
 
   auto rng = vmpp_test::makeRng(36);
   const TruePlane tp{unitNormal(0.6, 0.1, 0.79), Eigen::Vector3d(1, 2, 3)};

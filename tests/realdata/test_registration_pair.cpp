@@ -72,7 +72,7 @@ TEST_CASE("registration_pair: coarse-to-fine from the identity", "[realdata][reg
   const auto r = odom.process(source);
   const Eigen::Matrix4d E = T_ref.inverse() * r.T_world_body.matrix();
   const double dt = E.col(3).head(3).norm();
-  const double dr_deg = Eigen::AngleAxisd(Eigen::Matrix3d(E.topLeftCorner<3, 3>())).angle() * 180.0 / EIGEN_PI;
+  const double dr_deg = Eigen::AngleAxisd(Eigen::Matrix3d(E.topLeftCorner<3, 3>())).angle() * 180.0 / 3.14159265358979323846;
   WARN("from identity: error " << dt * 100 << " cm, " << dr_deg << " deg, inliers " << r.inlier_fraction
                                << (r.retried ? ", retried" : ""));
   CHECK(dt < 0.02);

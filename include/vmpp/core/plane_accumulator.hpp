@@ -45,6 +45,11 @@ struct PlaneFitSettings {
   /// determinant of the (u, v) scatter (noise ≪ spread); otherwise the plain fit is returned and
   /// PlaneFit::noise_compensated is false. false gives the paper's plain least squares.
   bool compensate_noise_bias = true;
+  /// A fit whose slope variance (of a or b) exceeds this is rejected as ill-determined: σ = 1 is a
+  /// 45° uncertainty of the normal. Such fits come from nearly collinear points (a few returns down
+  /// a pole), where the eq. 8 covariance reaches 1e11 and residual variances computed from it lose
+  /// every digit, down to negative values.
+  Scalar max_slope_variance = Scalar(1);
 
   /// Throws std::invalid_argument naming the offending field.
   void validate() const {
@@ -58,6 +63,8 @@ struct PlaneFitSettings {
     if (!std::isfinite(degenerate_eigenvalue_ratio) || degenerate_eigenvalue_ratio <= Scalar(0) ||
         degenerate_eigenvalue_ratio >= Scalar(1))
       throw std::invalid_argument("vmpp::PlaneFitSettings::degenerate_eigenvalue_ratio must be in (0, 1)");
+    if (!std::isfinite(max_slope_variance) || !(max_slope_variance > Scalar(0)))
+      throw std::invalid_argument("vmpp::PlaneFitSettings::max_slope_variance must be finite and > 0");
   }
 };
 
@@ -196,7 +203,8 @@ class PlaneAccumulator {
 
   /// Least-squares plane for the main axis of the PCA normal (or `main_axis` when given), at the
   /// centroid, with the covariance of eq. 8. Empty for fewer than max(3, min_points) points,
-  /// coincident or collinear points, or a non-finite result.
+  /// coincident or collinear points, a slope variance above settings.max_slope_variance, or a
+  /// non-finite result.
   std::optional<PlaneFit<Scalar>> fit(const PlaneFitSettings<Scalar>& settings = {},
                                       std::optional<Axis> main_axis = std::nullopt) const {
     if (count_ < std::max<std::uint64_t>(3, settings.min_points)) return std::nullopt;
@@ -292,6 +300,7 @@ class PlaneAccumulator {
     Matrix3 cov = Ainv * K * Ainv;
     cov = Scalar(0.5) * (cov + cov.transpose());
     if (!cov.allFinite() || !std::isfinite(a) || !std::isfinite(b) || !std::isfinite(delta)) return std::nullopt;
+    if (!(std::max(cov(0, 0), cov(1, 1)) <= settings.max_slope_variance)) return std::nullopt;
 
     out.plane = Plane<Scalar>(k, c, Vector3(a, b, delta), cov);
     out.normal_matrix = A;

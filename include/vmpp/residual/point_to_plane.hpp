@@ -105,6 +105,8 @@ class PointToPlaneMatcher {
       // Value and variance first; the pose Jacobian only for a candidate the gate may keep.
       Residual r;
       const Vector3 a = evaluateValue(*m->plane, R, p_world, cov_body, r);
+      // A plane whose covariance has lost its meaning cannot give a likelihood: skip it.
+      if (!(r.variance > Scalar(0)) || !std::isfinite(r.variance)) return;
       Scalar gate_var = r.variance;
       if (cov_pose) {
         evaluatePoseJacobian(p_body, a, r);

@@ -1,0 +1,208 @@
+// IESKF pieces of vmpp_lio (examples/odometry/ieskf.hpp, deskew.hpp) and the simulator's
+// consistency with them: the propagation Jacobian against numeric differentiation, a static IMU
+// keeping the state still, perfect IMU data reproducing the ground truth, and de-skew with the true
+// trajectory putting every point back on the scene.
+#include <catch2/catch.hpp>
+
+#include <cmath>
+
+#include "odometry/deskew.hpp"
+#include "odometry/ieskf.hpp"
+#include "odometry/lidar_inertial_odometry.hpp"
+#include "sim/simulator.hpp"
+#include "support/test_support.hpp"
+
+using vmpp_examples::NavState;
+using vmpp_examples::Vector18d;
+
+namespace {
+NavState randomState(std::mt19937_64& rng) {
+  NavState x;
+  x.R = vmpp_test::randomRotation(rng);
+  x.p = 10 * vmpp_test::gaussVec(rng);
+  x.v = 2 * vmpp_test::gaussVec(rng);
+  x.bg = 0.01 * vmpp_test::gaussVec(rng);
+  x.ba = 0.1 * vmpp_test::gaussVec(rng);
+  x.g = Eigen::Vector3d(0, 0, -9.81) + 0.05 * vmpp_test::gaussVec(rng);
+  return x;
+}
+
+vmpp_sim::SimSettings perfectSensors(const std::string& scene) {
+  vmpp_sim::SimSettings s;
+  s.scene = scene;
+  s.gyro_noise_density = s.acc_noise_density = s.gyro_bias_walk = s.acc_bias_walk = 0;
+  s.gyro_bias0.setZero();
+  s.acc_bias0.setZero();
+  s.range_stddev_m = s.bearing_stddev_rad = 0;
+  return s;
+}
+}  // namespace
+
+TEST_CASE("IESKF: boxplus and boxminus are inverse", "[ieskf]") {
+  auto rng = vmpp_test::makeRng(11);
+  for (int k = 0; k < 100; ++k) {
+    const NavState x = randomState(rng);
+    Vector18d d;
+    for (int i = 0; i < 18; ++i) d(i) = 0.3 * vmpp_test::gauss(rng);
+    CHECK((x.plus(d).minus(x) - d).norm() < 1e-9);
+  }
+}
+
+TEST_CASE("IESKF: propagation Jacobian matches numeric differentiation", "[ieskf]") {
+  auto rng = vmpp_test::makeRng(12);
+  for (const double dt : {0.005, 0.1}) {
+    for (int k = 0; k < 20; ++k) {
+      const NavState x = randomState(rng);
+      const Eigen::Vector3d gyro = vmpp_test::gaussVec(rng), acc = 5 * vmpp_test::gaussVec(rng);
+      const NavState y = vmpp_examples::propagateNominal(x, gyro, acc, dt);
+      const auto f = [&](const Eigen::VectorXd& d) -> Eigen::VectorXd {
+        return vmpp_examples::propagateNominal(x.plus(d), gyro, acc, dt).minus(y);
+      };
+      const Eigen::MatrixXd J = vmpp_test::numericJacobian(f, Eigen::VectorXd::Zero(18), 1e-6);
+      const vmpp_examples::Matrix18d F = vmpp_examples::propagationJacobian(x, gyro, acc, dt);
+      INFO("dt " << dt << ", max |F - numeric| " << (F - J).cwiseAbs().maxCoeff());
+      CHECK((F - J).cwiseAbs().maxCoeff() < 1e-7);
+    }
+  }
+}
+
+TEST_CASE("IESKF: a static IMU keeps the state still", "[ieskf]") {
+  auto rng = vmpp_test::makeRng(13);
+  NavState x = randomState(rng);
+  x.v.setZero();
+  const NavState x0 = x;
+  // What a static IMU measures: its biases plus the specific force opposing gravity.
+  const Eigen::Vector3d gyro = x.bg, acc = x.ba - x.R.transpose() * x.g;
+  for (int k = 0; k < 2000; ++k) x = vmpp_examples::propagateNominal(x, gyro, acc, 0.005);  // 10 s
+  CHECK((x.p - x0.p).norm() < 1e-9);
+  CHECK(x.v.norm() < 1e-9);
+  CHECK(Eigen::AngleAxisd(x0.R.transpose() * x.R).angle() < 1e-12);
+}
+
+TEST_CASE("IESKF: static initialisation finds gravity and the gyro bias, refuses motion", "[ieskf]") {
+  auto rng = vmpp_test::makeRng(14);
+  const Eigen::Matrix3d R_true = Eigen::AngleAxisd(0.2, Eigen::Vector3d(1, 2, 0).normalized()).toRotationMatrix();
+  const Eigen::Vector3d bg(0.003, -0.002, 0.001);
+  std::vector<vmpp_examples::ImuMeasurement> still;
+  for (int k = 0; k < 200; ++k)
+    still.push_back({k * 0.005, bg + 2e-3 * vmpp_test::gaussVec(rng),
+                     R_true.transpose() * Eigen::Vector3d(0, 0, 9.81) + 0.02 * vmpp_test::gaussVec(rng)});
+  const NavState x = vmpp_examples::initialiseFromStatic(still);
+  // Roll and pitch: the world z axis seen in the body frame must match.
+  const double tilt_err = std::acos(std::min(1.0, (x.R.transpose() * Eigen::Vector3d::UnitZ()).dot(R_true.transpose() * Eigen::Vector3d::UnitZ())));
+  CHECK(tilt_err < 1e-3);
+  CHECK((x.bg - bg).norm() < 1e-3);
+  auto moving = still;
+  for (std::size_t k = 0; k < moving.size(); ++k) moving[k].gyro.x() += 0.5 * std::sin(0.1 * double(k));
+  CHECK_THROWS_WITH(vmpp_examples::initialiseFromStatic(moving), Catch::Contains("not static"));
+  CHECK_THROWS_WITH(vmpp_examples::initialiseFromStatic({}), Catch::Contains("fewer than 10"));
+}
+
+TEST_CASE("IESKF: perfect simulated IMU data reproduces the ground truth", "[ieskf][sim]") {
+  vmpp_sim::Simulator sim(perfectSensors("street"));
+  const auto imu = sim.imu();
+  const auto& gt = sim.trajectory();
+  // From the ground-truth state at 1 s through the static end, the speed ramp to 6 m/s and the sway
+  // along the first straight (the first corner starts at ~10.8 s). Corners are left out: the path's
+  // curvature steps there, which instantaneous IMU samples cannot represent (see
+  // ground_truth_trajectory.hpp).
+  std::size_t k = 200;
+  NavState x;
+  x.R = gt.pose(imu[k].t).linear();
+  x.p = gt.pose(imu[k].t).translation();
+  x.v = gt.velocityWorld(imu[k].t);
+  double max_p = 0, max_r = 0;
+  for (; k + 1 < imu.size() && imu[k].t < 10.5; ++k) {
+    x = vmpp_examples::propagateNominal(x, 0.5 * (imu[k].gyro_radps + imu[k + 1].gyro_radps),
+                                        0.5 * (imu[k].acc_mps2 + imu[k + 1].acc_mps2), imu[k + 1].t - imu[k].t);
+    const Eigen::Isometry3d T = gt.pose(imu[k + 1].t);
+    max_p = std::max(max_p, (x.p - T.translation()).norm());
+    max_r = std::max(max_r, Eigen::AngleAxisd(T.linear().transpose() * x.R).angle());
+  }
+  WARN("9.5 s of perfect IMU: max position error " << max_p * 1000 << " mm, rotation " << max_r * 1e6 << " urad");
+  CHECK(max_p < 1e-3);
+  CHECK(max_r < 1e-5);
+}
+
+TEST_CASE("Simulator: deterministic from the seed", "[sim]") {
+  vmpp_sim::SimSettings s;
+  vmpp_sim::Simulator a(s), b(s);
+  const auto sa = a.scan(30), sb = b.scan(30);
+  REQUIRE(sa.points_lidar.size() == sb.points_lidar.size());
+  REQUIRE(sa.points_lidar.size() > 20000);
+  bool same = true;
+  for (std::size_t i = 0; i < sa.points_lidar.size(); ++i) same = same && sa.points_lidar[i] == sb.points_lidar[i];
+  CHECK(same);
+  s.seed = 2;
+  vmpp_sim::Simulator c(s);
+  const auto sc = c.scan(30);
+  CHECK((sc.points_lidar[100] - sa.points_lidar[100]).norm() > 0);
+  CHECK(a.imu()[500].acc_mps2 == b.imu()[500].acc_mps2);
+  CHECK_THROWS_WITH(vmpp_sim::makeScene("moon"), Catch::Contains("unknown scene 'moon'"));
+}
+
+TEST_CASE("De-skew with the true trajectory puts a moving sweep back on the scene", "[sim][deskew]") {
+  // Street at 6 m/s: a sweep is 0.6 m of motion. The end wall of the first straight is not in view,
+  // so measure against the ground plane z = 0 and the building fronts at |y| = 9 m.
+  auto s = perfectSensors("street");
+  vmpp_sim::Simulator sim(s);
+  const auto scan = sim.scan(150);  // 15 s: cruising along the first straight
+  const auto& gt = sim.trajectory();
+  const Eigen::Isometry3d T_end = gt.pose(scan.t_end);
+  const auto pose_at = [&](double t) { return gt.pose(t) * s.T_body_lidar; };
+  const auto fixed = vmpp_examples::deskew(scan.points_lidar, scan.dt_s, scan.t_start, pose_at, T_end);
+  const auto rigid = vmpp_examples::deskew(scan.points_lidar, scan.dt_s, scan.t_start,
+                                           [&](double) { return T_end * s.T_body_lidar; }, T_end);
+  REQUIRE(fixed.size() == scan.points_lidar.size());
+  double worst_fixed = 0, worst_rigid = 0;
+  std::size_t ground = 0;
+  for (std::size_t i = 0; i < fixed.size(); ++i) {
+    // Exact ground hits (perfect sensors): the true world point lies on z = 0.
+    const Eigen::Vector3d p_true = pose_at(scan.t_start + double(scan.dt_s[i])) * scan.points_lidar[i].cast<double>();
+    if (std::abs(p_true.z()) > 1e-5) continue;
+    ++ground;
+    worst_fixed = std::max(worst_fixed, std::abs((T_end * fixed[i]).z()));
+    worst_rigid = std::max(worst_rigid, std::abs((T_end * rigid[i]).z()));
+  }
+  REQUIRE(ground > 3000);
+  WARN("ground points: de-skewed max |z| " << worst_fixed << " m, without de-skew " << worst_rigid << " m");
+  CHECK(worst_fixed < 2e-5);  // float32 points
+  CHECK(worst_rigid > 0.05);
+}
+
+TEST_CASE("vmpp_lio pipeline: perfect data along a straight is tracked exactly", "[ieskf][sim][lio]") {
+  // Street, first straight (static, ramp to 6 m/s, cruise; no corner before ~10.8 s), perfect sensors.
+  const auto s = perfectSensors("street");
+  vmpp_sim::Simulator sim(s);
+  const auto imu = sim.imu();
+  vmpp_examples::LioSettings ls;
+  ls.T_body_lidar = s.T_body_lidar;
+  vmpp_examples::LidarInertialOdometry lio(ls);
+  std::size_t next = 0;
+  Eigen::Isometry3d T_gt0 = Eigen::Isometry3d::Identity(), T_est0 = T_gt0;
+  bool have0 = false;
+  double worst_p = 0, worst_r = 0;
+  for (std::size_t i = 0; i < 100; ++i) {
+    const auto scan = sim.scan(i);
+    while (next < imu.size() && imu[next].t <= scan.t_end + 1e-9) {
+      lio.addImu({imu[next].t, imu[next].gyro_radps, imu[next].acc_mps2});
+      ++next;
+    }
+    const auto r = lio.processScan(scan.points_lidar, scan.dt_s, scan.t_start, scan.t_end);
+    if (!r.initialised) continue;
+    CHECK_FALSE(r.unsure);
+    const Eigen::Isometry3d T_gt = sim.trajectory().pose(r.t);
+    if (!have0) {
+      T_gt0 = T_gt;
+      T_est0 = r.T_world_body;
+      have0 = true;
+    }
+    const Eigen::Isometry3d E = (T_gt0.inverse() * T_gt).inverse() * (T_est0.inverse() * r.T_world_body);
+    worst_p = std::max(worst_p, E.translation().norm());
+    worst_r = std::max(worst_r, Eigen::AngleAxisd(E.linear()).angle());
+  }
+  REQUIRE(have0);
+  WARN("perfect data, 10 s / 39 m: worst position error " << worst_p * 1000 << " mm, rotation " << worst_r * 1e3 << " mrad");
+  CHECK(worst_p < 0.01);
+  CHECK(worst_r < 1e-3);
+}
