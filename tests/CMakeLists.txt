@@ -53,7 +53,8 @@ foreach(_case "missing|${_bad}/no_such_folder|no_such_folder: no such folder"
 endforeach()
 
 # Tests on real recorded data: one ctest per dataset, skipped (exit 77) when the folder is absent.
-add_executable(vmpp_test_realdata realdata/realdata_main.cpp realdata/test_registration_pair.cpp)
+add_executable(vmpp_test_realdata realdata/realdata_main.cpp realdata/test_registration_pair.cpp
+               realdata/test_imu_trajectory.cpp realdata/test_deskew_newer06.cpp)
 target_include_directories(vmpp_test_realdata PRIVATE ${CMAKE_CURRENT_SOURCE_DIR} ${PROJECT_SOURCE_DIR}/examples)
 target_link_libraries(vmpp_test_realdata PRIVATE vmpp::vmpp Catch2::Catch2 Threads::Threads vmpp_project_warnings)
 add_test(NAME realdata_registration_pair
@@ -64,6 +65,15 @@ target_compile_definitions(vmpp_test_realdata_lo PRIVATE VMPP_LO_EXE="$<TARGET_F
 add_dependencies(vmpp_test_realdata_lo vmpp_lo)
 add_test(NAME realdata_vmpp_lo_balm COMMAND vmpp_test_realdata_lo ${VMPP_SHARED_DATA_DIR}/balm_dev)
 set_tests_properties(realdata_vmpp_lo_balm PROPERTIES SKIP_RETURN_CODE 77)
+add_test(NAME realdata_imu_trajectory COMMAND vmpp_test_realdata ${VMPP_SHARED_DATA_DIR}/imu_trajectory "[imu]")
+add_test(NAME realdata_deskew_newer06 COMMAND vmpp_test_realdata ${VMPP_SHARED_DATA_DIR}/deskew_newer06 "[deskew]")
+set_tests_properties(realdata_imu_trajectory realdata_deskew_newer06 PROPERTIES SKIP_RETURN_CODE 77)
+# vmpp_lio on every simulated scene: one ctest per case so that -j2 spreads them.
+add_executable(vmpp_test_lio_scenes sim/test_lio_scenes.cpp $<TARGET_OBJECTS:vmpp_test_main>)
+target_link_libraries(vmpp_test_lio_scenes PRIVATE Catch2::Catch2 vmpp_project_warnings)
+target_compile_definitions(vmpp_test_lio_scenes PRIVATE VMPP_LIO_EXE="$<TARGET_FILE:vmpp_lio>")
+add_dependencies(vmpp_test_lio_scenes vmpp_lio)
+catch_discover_tests(vmpp_test_lio_scenes TEST_PREFIX "lio_scenes: ")
 add_test(NAME realdata_runner_skips_without_data COMMAND vmpp_test_realdata ${CMAKE_CURRENT_BINARY_DIR}/no_such_dataset)
 set_tests_properties(realdata_runner_skips_without_data PROPERTIES PASS_REGULAR_EXPRESSION "SKIPPED: dataset folder")
 set_tests_properties(realdata_registration_pair PROPERTIES SKIP_RETURN_CODE 77)

@@ -16,14 +16,14 @@ def read_tum(path):
     return d[:, 1:4]
 
 
-def align(est, ref):
-    """Rigid least-squares alignment of est onto ref (Kabsch/Umeyama without scale)."""
+def alignment(est, ref):
+    """Rigid least-squares alignment of est onto ref (Kabsch/Umeyama without scale): x -> r x + t."""
     me, mr = est.mean(0), ref.mean(0)
     u, _, vt = np.linalg.svd((ref - mr).T @ (est - me))
     s = np.eye(3)
     s[2, 2] = np.sign(np.linalg.det(u @ vt))
     r = u @ s @ vt
-    return (r @ (est - me).T).T + mr
+    return r, mr - r @ me
 
 
 def main():
@@ -34,7 +34,8 @@ def main():
     ap.add_argument("--out", required=True)
     a = ap.parse_args()
     est, gt = read_tum(a.trajectory), read_tum(a.ground_truth)
-    est = align(est, gt)
+    r, t = alignment(est, gt)
+    est = (r @ est.T).T + t
     err = np.linalg.norm(est - gt, axis=1)
     vox = np.genfromtxt(a.map, delimiter=",", skip_header=1, ndmin=2)
     fig, ax = plt.subplots(1, 2, figsize=(14, 6))
@@ -46,12 +47,15 @@ def main():
     ax[0].set_xlabel("x [m]")
     ax[0].set_ylabel("y [m]")
     if len(vox):
-        fathers, idx = np.unique(vox[:, 3].astype(np.int64), return_inverse=True)
+        xyz = (r @ vox[:, :3].T).T + t  # into the ground-truth frame, like the trajectory
+        walls = np.abs(vox[:, 4]) < 0.5  # near-vertical planes: what a top view shows
+        fathers, idx = np.unique(vox[walls, 3].astype(np.int64), return_inverse=True)
         rng = np.random.default_rng(0)
-        colours = rng.random((len(fathers), 3)) * 0.8
-        order = np.argsort(vox[:, 2])
-        ax[1].scatter(vox[order, 0], vox[order, 1], c=colours[idx[order]], s=2, marker="s", linewidths=0)
-        ax[1].set_title("converged voxels by father plane (%d voxels, %d fathers)" % (len(vox), len(fathers)))
+        colours = rng.random((len(fathers), 3)) * 0.85
+        ax[1].scatter(xyz[walls, 0], xyz[walls, 1], c=colours[idx], s=5, marker="s", linewidths=0)
+        ax[1].plot(gt[:, 0], gt[:, 1], color="0.8", lw=0.8)
+        ax[1].set_title("walls from above: %d voxels coloured by father (%d of %d fathers)"
+                        % (walls.sum(), len(fathers), len(np.unique(vox[:, 3]))))
     ax[1].axis("equal")
     ax[1].set_xlabel("x [m]")
     fig.tight_layout()

@@ -56,7 +56,7 @@ int main(int argc, char** argv) {
   app.add_option("--kitti", kitti_dir, "read a sequence written by vmpp_sim instead of simulating");
   app.add_option("--out", out_path, "estimated trajectory (TUM)");
   app.add_option("--ground-truth-out", gt_path, "ground truth at the scan ends (TUM)");
-  app.add_option("--map-out", map_csv, "converged voxels: centre and father id (CSV)");
+  app.add_option("--map-out", map_csv, "converged voxels: centre, father id and the father's normal z (CSV)");
   app.add_option("--summary", summary_path, "also write the JSON summary to this file");
   app.add_option("--plot", plot_path, "PNG: trajectory against ground truth and a top view of the fathers");
   app.add_flag("--no-plot", no_plot, "do not make the PNG");
@@ -119,11 +119,13 @@ int main(int argc, char** argv) {
     if (!gt.empty() && !gt_path.empty()) vmpp_examples::writeTum(gt_path, times, gt);
     if (!map_csv.empty()) {
       std::ofstream mf(map_csv);
-      mf << "x,y,z,father\n";
+      mf << "x,y,z,father,normal_z\n";
       const double vs = odom.map().settings().voxel_size_m;
       odom.map().forEachConvergedVoxel([&](std::uint32_t, const vmpp::VoxelKey& k, std::uint32_t father) {
         const Eigen::Vector3d c = k.centre<double>(vs);
-        mf << c.x() << ',' << c.y() << ',' << c.z() << ',' << father << '\n';
+        const auto m = odom.map().lookup(k);
+        const double nz = m && m->plane ? m->plane->normal().z() : 0.0;
+        mf << c.x() << ',' << c.y() << ',' << c.z() << ',' << father << ',' << nz << '\n';
       });
       if (!mf) throw std::runtime_error(map_csv + ": cannot write");
     }
