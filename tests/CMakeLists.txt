@@ -52,6 +52,33 @@ foreach(_case "missing|${_bad}/no_such_folder|no_such_folder: no such folder"
   set_tests_properties(vmpp_lo_bad_input_${_name} PROPERTIES FIXTURES_REQUIRED bad_kitti)
 endforeach()
 
+# vmpp_sim writes a sequence that vmpp_lio --kitti reads back; broken copies give clear errors.
+set(_sim "${CMAKE_CURRENT_BINARY_DIR}/sim_sequence")
+add_test(NAME vmpp_sim_write COMMAND vmpp_sim --scene corridor --duration 8 --out ${_sim}/good)
+set_tests_properties(vmpp_sim_write PROPERTIES FIXTURES_SETUP sim_sequence)
+add_test(NAME vmpp_lio_reads_sim_sequence COMMAND vmpp_lio --kitti ${_sim}/good --no-plot --out ${_sim}/est.tum
+                                                   --ground-truth-out ${_sim}/gt.tum --map-out ${_sim}/map.csv)
+set_tests_properties(vmpp_lio_reads_sim_sequence PROPERTIES FIXTURES_REQUIRED sim_sequence
+                     PASS_REGULAR_EXPRESSION "\"scans\": 7[0-9], \"ate_rmse_m\": 0\\.0[0-4].*\"end_drift_pct\": 0\\.[0-4]")
+add_test(NAME vmpp_sim_bad_copies COMMAND ${CMAKE_COMMAND} -DSRC=${_sim}/good -DDST=${_sim}
+                                          -P ${CMAKE_CURRENT_SOURCE_DIR}/cmake/make_bad_sim.cmake)
+set_tests_properties(vmpp_sim_bad_copies PROPERTIES FIXTURES_REQUIRED sim_sequence FIXTURES_SETUP bad_sim)
+foreach(_case "imu|bad_imu|imu.csv: line 3 does not hold 7 numbers"
+              "truncated|truncated|000003.bin: truncated scan"
+              "times|times|times.txt: 79 scan times for 80 scans"
+              "missing|no_such|no_such: no such folder")
+  string(REPLACE "|" ";" _parts "${_case}")
+  list(GET _parts 0 _name)
+  list(GET _parts 1 _dir)
+  list(GET _parts 2 _expect)
+  add_test(NAME vmpp_lio_bad_input_${_name}
+           COMMAND ${CMAKE_COMMAND} "-DCMD=$<TARGET_FILE:vmpp_lio>;--kitti;${_sim}/${_dir};--no-plot" "-DEXPECT=${_expect}"
+                   -P ${CMAKE_CURRENT_SOURCE_DIR}/cmake/expect_failure.cmake)
+  set_tests_properties(vmpp_lio_bad_input_${_name} PROPERTIES FIXTURES_REQUIRED bad_sim)
+endforeach()
+add_test(NAME vmpp_lio_bad_option COMMAND ${CMAKE_COMMAND} "-DCMD=$<TARGET_FILE:vmpp_lio>;--scene;moon"
+                                          "-DEXPECT=--scene: moon not in" -P ${CMAKE_CURRENT_SOURCE_DIR}/cmake/expect_failure.cmake)
+
 # Tests on real recorded data: one ctest per dataset, skipped (exit 77) when the folder is absent.
 add_executable(vmpp_test_realdata realdata/realdata_main.cpp realdata/test_registration_pair.cpp
                realdata/test_imu_trajectory.cpp realdata/test_deskew_newer06.cpp)

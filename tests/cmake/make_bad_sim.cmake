@@ -1,0 +1,12 @@
+# ctest helper: from the sequence vmpp_sim wrote in SRC, make copies that are wrong in one way each.
+foreach(_d bad_imu truncated times)
+  file(REMOVE_RECURSE "${DST}/${_d}")
+  file(COPY "${SRC}/" DESTINATION "${DST}/${_d}")
+endforeach()
+file(READ "${SRC}/imu.csv" _imu)
+string(REGEX REPLACE "\n([^\n]*)\n" "\n\\1\n0.01,nonsense\n" _imu_bad "${_imu}")
+file(WRITE "${DST}/bad_imu/imu.csv" "${_imu_bad}")
+file(WRITE "${DST}/truncated/velodyne/000003.bin" "0123456789")
+file(READ "${SRC}/times.txt" _times)
+string(REGEX REPLACE "[^\n]*\n$" "" _times_short "${_times}")
+file(WRITE "${DST}/times/times.txt" "${_times_short}")
