@@ -19,7 +19,7 @@ endfunction()
 vmpp_add_test(vmpp_test_core core/test_point_noise_model.cpp core/test_plane.cpp core/test_plane_accumulator.cpp
               core/test_so3.cpp)
 vmpp_add_test(vmpp_test_map map/test_voxel_key.cpp map/test_plane_forest.cpp map/test_voxel_hash_table.cpp
-              map/test_voxel_map.cpp)
+              map/test_voxel_map.cpp map/test_voxel_map_lifecycle.cpp)
 vmpp_add_test(vmpp_test_residual residual/test_point_to_plane.cpp)
 vmpp_add_test(vmpp_test_examples examples/test_ply_reader.cpp examples/test_pcd_reader.cpp examples/test_datasets.cpp
               examples/test_ieskf.cpp)

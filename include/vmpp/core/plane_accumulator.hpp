@@ -174,6 +174,40 @@ class PlaneAccumulator {
     return true;
   }
 
+  /// Everything the accumulator holds, for serialisation (VoxelMap save/load).
+  struct RawState {
+    Vector3 anchor = Vector3::Zero();
+    Vector3 mean = Vector3::Zero();  ///< relative to the anchor
+    Matrix3 scatter = Matrix3::Zero();
+    MomentMatrix cov_moments = MomentMatrix::Zero();
+    std::uint64_t count = 0;
+    bool anchored = false;
+  };
+  RawState rawState() const { return RawState{anchor_, mean_, scatter_, cov_moments_, count_, anchored_}; }
+  /// Rebuilds an accumulator from a RawState; empty when the state is not one add() could produce
+  /// (non-finite values, an asymmetric or negative scatter diagonal, points without an anchor).
+  static std::optional<PlaneAccumulator> fromRawState(const RawState& r) {
+    if (!r.anchor.allFinite() || !r.mean.allFinite() || !r.scatter.allFinite() || !r.cov_moments.allFinite())
+      return std::nullopt;
+    if (r.count > 0 && !r.anchored) return std::nullopt;
+    // The incremental update keeps the scatter symmetric and its diagonal non-negative up to rounding.
+    const Scalar tol = Scalar(1000) * std::numeric_limits<Scalar>::epsilon() * std::max(Scalar(1), r.scatter.cwiseAbs().maxCoeff());
+    if ((r.scatter - r.scatter.transpose()).cwiseAbs().maxCoeff() > tol || (r.scatter.diagonal().array() < -tol).any())
+      return std::nullopt;
+    if (r.count == 0 && (!r.mean.isZero(Scalar(0)) || !r.scatter.isZero(Scalar(0)))) return std::nullopt;
+    if (r.count > 0 && (r.anchor.cwiseAbs().maxCoeff() > detail::maxMagnitude<Scalar>() ||
+                        r.mean.cwiseAbs().maxCoeff() > detail::maxMagnitude<Scalar>()))
+      return std::nullopt;
+    PlaneAccumulator a;
+    a.anchor_ = r.anchor;
+    a.mean_ = r.mean;
+    a.scatter_ = r.scatter;
+    a.cov_moments_ = r.cov_moments;
+    a.count_ = r.count;
+    a.anchored_ = r.anchored;
+    return a;
+  }
+
   void clear() {
     *this = PlaneAccumulator();
   }

@@ -85,6 +85,26 @@ class VoxelHashTable {
       if (s.value != kEmpty) f(s.key, s.value);
   }
 
+  /// Makes room for n entries without growing (capacity: the power of two ≥ 2n).
+  void reserve(std::size_t n) {
+    std::size_t cap = 16;
+    while (cap < 2 * n) cap *= 2;
+    if (cap <= slots_.size()) return;
+    std::vector<Slot> old;
+    old.swap(slots_);
+    slots_.assign(cap, Slot{});
+    mask_ = cap - 1;
+    size_ = 0;
+    for (const Slot& s : old)
+      if (s.value != kEmpty) insert(s.key, s.value);
+  }
+
+  /// Removes every entry, keeping the capacity.
+  void reset() noexcept {
+    for (Slot& s : slots_) s = Slot{};
+    size_ = 0;
+  }
+
   void clear() {
     slots_.clear();
     slots_.shrink_to_fit();

@@ -6,6 +6,10 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
+#include <cstring>
+#include <istream>
+#include <iterator>
+#include <ostream>
 #include <memory>
 #include <optional>
 #include <stdexcept>
@@ -22,6 +26,7 @@
 #include "vmpp/core/plane_accumulator.hpp"
 #include "vmpp/core/point_noise_model.hpp"
 #include "vmpp/core/types.hpp"
+#include "vmpp/map/binary_io.hpp"
 #include "vmpp/map/plane_forest.hpp"
 #include "vmpp/map/voxel_hash_table.hpp"
 #include "vmpp/map/point_cloud_traits.hpp"
@@ -80,6 +85,13 @@ struct VoxelMapSettings {
   /// Physical guard: largest distance of each plane's anchor from the other plane, metres. Default
   /// 2 cm, below the 5 cm steps a map must keep apart.
   Scalar max_offset_m = Scalar(0.02);
+  /// Memory bound: at most this many voxels (0: unbounded). The map reserves its tables for this many
+  /// at construction, so they never grow, and before creating a voxel beyond the bound it evicts the
+  /// least recently hit eviction_fraction of its voxels (VoxelMap::evictLeastRecentlyHit). The bytes
+  /// it can hold are then at most VoxelMap::memoryBoundBytes().
+  std::size_t max_voxels = 0;
+  /// Share of max_voxels evicted at once when the bound is reached (amortises the compaction).
+  double eviction_fraction = 0.1;
 
   void validate() const {
     auto fail = [](const char* field, const std::string& why) {
@@ -99,6 +111,9 @@ struct VoxelMapSettings {
       fail("reliable_extent_ratio", "must be finite and >= 0");
     if (fusion != FusionMode::kExact && fusion != FusionMode::kInformation && fusion != FusionMode::kTrace)
       fail("fusion", "is not a FusionMode");
+    if (max_voxels > (std::size_t{1} << 31)) fail("max_voxels", "must be at most 2^31");
+    if (max_voxels != 0 && max_voxels < 16) fail("max_voxels", "must be 0 (unbounded) or at least 16");
+    if (!(eviction_fraction > 0.0 && eviction_fraction <= 0.5)) fail("eviction_fraction", "must be in (0, 0.5]");
     fit.validate();
   }
 };
@@ -116,6 +131,7 @@ struct InsertResult {
   std::size_t merge_rejected_chi2 = 0;    ///< γ beyond the coplanarity quantile (eq. 9), or not comparable
   std::size_t merge_rejected_residual = 0;  ///< a low-extent plane whose points do not fit the father
   std::size_t merge_skipped_unreliable = 0;  ///< both planes of low extent: not compared
+  std::size_t evicted_voxels = 0;  ///< voxels evicted to stay within VoxelMapSettings::max_voxels
 };
 
 /// Counts of the map, and the bytes its containers hold.
@@ -132,6 +148,14 @@ struct VoxelMapStats {
   /// Bytes requested from the allocator by the hash table, the voxel, forest and work vectors
   /// (capacities) and the plane records; allocator overhead not included.
   std::size_t bytes_held = 0;
+};
+
+/// What an eviction did.
+struct EvictionResult {
+  std::size_t evicted_voxels = 0;
+  std::size_t fathers_removed = 0;   ///< trees of which no voxel survived
+  std::size_t fathers_rehomed = 0;   ///< trees whose root voxel went but kids stayed: the father plane
+                                     ///< moved to a surviving kid, which became the root
 };
 
 /// A plane found for a query point.
@@ -158,6 +182,12 @@ class VoxelMap {
   explicit VoxelMap(const Settings& settings = Settings()) : settings_(settings) {
     settings_.validate();
     coplanarity_chi2_ = static_cast<Scalar>(chiSquareQuantile(settings_.coplanarity_confidence, 3));
+    if (settings_.max_voxels > 0) {
+      voxels_.reserve(settings_.max_voxels);
+      forest_.reserve(settings_.max_voxels);
+      table_.reserve(settings_.max_voxels);
+      newly_converged_.reserve(settings_.max_voxels);
+    }
   }
   VoxelMap(VoxelMap&&) noexcept = default;
   VoxelMap& operator=(VoxelMap&&) noexcept = default;
@@ -183,6 +213,7 @@ class VoxelMap {
                                   std::to_string(cov_world.size()) + " covariances");
     InsertResult res;
     newly_converged_.clear();
+    ++stamp_;
     for (std::size_t i = 0; i < n; ++i)
       insertOne(Traits::template point<Scalar>(points_world, i), cov_world[i].template cast<Scalar>(), res);
     finishInsert(res);
@@ -201,6 +232,7 @@ class VoxelMap {
     const Vector3 t = T_world_body.translation();
     InsertResult res;
     newly_converged_.clear();
+    ++stamp_;
     for (std::size_t i = 0; i < n; ++i) {
       const Vector3 p_body = Traits::template point<Scalar>(points_body, i);
       insertOne(Vector3(R * p_body + t), noise.worldCovariance(R, p_body, cov_pose), res);
@@ -278,6 +310,284 @@ class VoxelMap {
 
   const PlaneForest& forest() const noexcept { return forest_; }
 
+  /// With VoxelMapSettings::max_voxels set: the most bytes stats().bytes_held can report (tables
+  /// reserved at construction plus one plane record per voxel); 0 when the map is unbounded.
+  std::size_t memoryBoundBytes() const noexcept {
+    const std::size_t n = settings_.max_voxels;
+    if (n == 0) return 0;
+    return table_.bytesHeld() + n * (sizeof(Voxel) + sizeof(Payload) + sizeof(std::uint32_t)) + forest_.bytesHeld();
+  }
+
+  /// Evicts every voxel whose centre is farther than radius_m from centre_world (e.g. the sensor).
+  /// A father lives while any of its voxels does (see EvictionResult). Voxel and father ids change;
+  /// plane pointers from earlier queries are invalidated.
+  EvictionResult evictOutside(const Vector3& centre_world, Scalar radius_m) {
+    if (!centre_world.allFinite() || !std::isfinite(radius_m) || radius_m < Scalar(0))
+      throw std::invalid_argument("vmpp::VoxelMap::evictOutside: centre and radius must be finite, radius >= 0");
+    const Scalar r2 = radius_m * radius_m, size = settings_.voxel_size_m;
+    return compact([&](const Voxel& vx) {
+      return (vx.key.template centre<Scalar>(size) - centre_world).squaredNorm() <= r2;
+    });
+  }
+
+  /// Evicts every voxel for which evict(key) is true (same rules as evictOutside).
+  template <typename Pred>
+  EvictionResult evictIf(Pred&& evict) {
+    return compact([&](const Voxel& vx) { return !evict(static_cast<const VoxelKey&>(vx.key)); });
+  }
+
+  /// Evicts the `count` voxels that were hit (received a point) longest ago; ties by voxel age.
+  EvictionResult evictLeastRecentlyHit(std::size_t count) {
+    if (count == 0 || voxels_.empty()) return {};
+    if (count >= voxels_.size()) {
+      EvictionResult r;
+      r.evicted_voxels = voxels_.size();
+      forEachFather([&](std::uint32_t, const Plane<Scalar>&, std::uint32_t) { ++r.fathers_removed; });
+      clearKeepingCapacity();
+      return r;
+    }
+    // The count-th smallest stamp: evict stamps below it, and at it the oldest voxels first.
+    std::vector<std::uint32_t> stamps(voxels_.size());
+    for (std::size_t v = 0; v < voxels_.size(); ++v) stamps[v] = voxels_[v].last_hit;
+    std::nth_element(stamps.begin(), stamps.begin() + static_cast<std::ptrdiff_t>(count - 1), stamps.end());
+    const std::uint32_t cut = stamps[count - 1];
+    std::size_t below = 0;
+    for (const Voxel& vx : voxels_) below += vx.last_hit < cut ? 1 : 0;
+    std::size_t at_cut_to_evict = count - below;
+    std::vector<char> evict(voxels_.size(), 0);
+    for (std::size_t v = 0; v < voxels_.size(); ++v) {
+      if (voxels_[v].last_hit < cut) evict[v] = 1;
+      else if (voxels_[v].last_hit == cut && at_cut_to_evict > 0) {
+        evict[v] = 1;
+        --at_cut_to_evict;
+      }
+    }
+    std::size_t i = 0;
+    return compact([&](const Voxel&) { return !evict[i++]; });
+  }
+
+  /// Checks every structural invariant (O(voxels)): the table maps each voxel's key to its id; the
+  /// forest has one node per voxel with depth ≤ 2 and consistent kid counts; converged voxels point
+  /// to a converged root that holds the father's plane record, kids and non-planar voxels hold none,
+  /// collecting voxels hold theirs; every held plane is finite. Returns an empty string when they all
+  /// hold, otherwise the first violation.
+  std::string checkInvariants() const {
+    if (forest_.size() != voxels_.size()) return "forest has " + std::to_string(forest_.size()) + " nodes for " +
+                                                  std::to_string(voxels_.size()) + " voxels";
+    if (table_.size() != voxels_.size()) return "table has " + std::to_string(table_.size()) + " keys for " +
+                                                 std::to_string(voxels_.size()) + " voxels";
+    std::vector<std::uint32_t> kids(voxels_.size(), 0);
+    for (std::uint32_t v = 0; v < voxels_.size(); ++v) {
+      const Voxel& vx = voxels_[v];
+      const std::string id = "voxel " + std::to_string(v) + ": ";
+      if (table_.find(vx.key) != v) return id + "the table does not map its key to it";
+      const std::uint32_t r = forest_.root(v);
+      if (r >= voxels_.size()) return id + "root out of range";
+      if (forest_.root(r) != r) return id + "depth > 2 (its root is not a root)";
+      if (r != v) ++kids[r];
+      switch (vx.state) {
+        case State::kCollecting:
+          if (r != v) return id + "collecting but in a tree";
+          if (!vx.payload) return id + "collecting without a plane record";
+          break;
+        case State::kNonPlanar:
+          if (r != v) return id + "non-planar but in a tree";
+          if (vx.payload) return id + "non-planar with a plane record";
+          break;
+        case State::kConverged:
+          if (voxels_[r].state != State::kConverged) return id + "converged with a root that is not";
+          if (r == v && !vx.payload) return id + "father without a plane record";
+          if (r != v && vx.payload) return id + "kid holding a plane record";
+          if (r == v && !vx.payload->has_plane) return id + "father without a plane";
+          break;
+        default:
+          return id + "invalid state";
+      }
+      if (vx.payload && (!vx.payload->plane.params().allFinite() || !vx.payload->plane.covariance().allFinite()))
+        return id + "plane not finite";
+    }
+    for (std::uint32_t v = 0; v < voxels_.size(); ++v)
+      if (forest_.isRoot(v) && forest_.kidCount(v) != kids[v])
+        return "voxel " + std::to_string(v) + ": kid count " + std::to_string(forest_.kidCount(v)) + ", members " +
+               std::to_string(kids[v]);
+    return {};
+  }
+
+  /// Writes the whole map — settings, voxels, forest, planes, covariances, moments — in vmpp's
+  /// binary format (version 1): "VMPPMAP\0", u32 version, u32 sizeof(Scalar), u32 byte-order mark,
+  /// the payload, and a 64-bit FNV-1a checksum of everything after the magic. Throws
+  /// std::runtime_error when the stream fails.
+  void save(std::ostream& out) const {
+    detail::ByteWriter w;
+    w.put(kFileVersion);
+    w.put(static_cast<std::uint32_t>(sizeof(Scalar)));
+    w.put(kByteOrderMark);
+    const Settings& st = settings_;
+    w.put(st.voxel_size_m);
+    w.put(st.points_to_first_fit);
+    w.put(st.points_to_converge);
+    w.put(static_cast<std::uint64_t>(st.fit.min_points));
+    w.put(st.fit.planarity_max_min_eigenvalue_m2);
+    w.put(st.fit.planarity_min_mid_to_min_ratio);
+    w.put(st.fit.degenerate_eigenvalue_ratio);
+    w.put(static_cast<std::uint8_t>(st.fit.compensate_noise_bias));
+    w.put(st.fit.max_slope_variance);
+    w.put(static_cast<std::uint8_t>(st.merging));
+    w.put(static_cast<std::uint8_t>(st.fusion));
+    w.put(static_cast<std::int32_t>(st.merge_neighbourhood));
+    w.put(st.coplanarity_confidence);
+    w.put(st.reliable_extent_ratio);
+    w.put(st.max_normal_angle_rad);
+    w.put(st.max_offset_m);
+    w.put(static_cast<std::uint64_t>(st.max_voxels));
+    w.put(st.eviction_fraction);
+    w.put(stamp_);
+    w.put(static_cast<std::uint64_t>(voxels_.size()));
+    for (std::uint32_t v = 0; v < voxels_.size(); ++v) {
+      const Voxel& vx = voxels_[v];
+      w.put(vx.key.x);
+      w.put(vx.key.y);
+      w.put(vx.key.z);
+      w.put(vx.last_hit);
+      w.put(static_cast<std::uint8_t>(vx.state));
+      w.put(forest_.root(v));
+      w.put(static_cast<std::uint8_t>(vx.payload ? 1 : 0));
+      if (!vx.payload) continue;
+      const Payload& pl = *vx.payload;
+      w.put(static_cast<std::uint8_t>(pl.has_plane));
+      w.put(static_cast<std::uint8_t>(pl.reliable));
+      w.put(static_cast<std::uint8_t>(pl.plane.mainAxis()));
+      putMatrix(w, pl.plane.anchor());
+      putMatrix(w, pl.plane.params());
+      putMatrix(w, pl.plane.covariance());
+      const auto raw = pl.acc.rawState();
+      putMatrix(w, raw.anchor);
+      putMatrix(w, raw.mean);
+      putMatrix(w, raw.scatter);
+      putMatrix(w, raw.cov_moments);
+      w.put(raw.count);
+      w.put(static_cast<std::uint8_t>(raw.anchored));
+    }
+    const std::uint64_t sum = detail::fnv1a64(w.bytes().data(), w.bytes().size());
+    w.put(sum);
+    out.write(kMagic, sizeof kMagic);
+    out.write(w.bytes().data(), static_cast<std::streamsize>(w.bytes().size()));
+    if (!out) throw std::runtime_error("vmpp::VoxelMap::save: the stream failed");
+  }
+
+  /// Reads a map written by save(). Throws std::runtime_error naming the problem — not a vmpp map,
+  /// unsupported version, other scalar type or byte order, truncated, checksum mismatch, invalid
+  /// settings or content — and never returns a partially loaded map. A loaded map answers queries
+  /// exactly as the saved one did; matching against it without inserting is localisation.
+  static VoxelMap load(std::istream& in) {
+    const std::string bytes((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+    const std::string what = "vmpp::VoxelMap::load";
+    if (bytes.size() < sizeof kMagic || std::memcmp(bytes.data(), kMagic, sizeof kMagic) != 0)
+      throw std::runtime_error(what + ": not a vmpp map file (bad magic)");
+    const char* body = bytes.data() + sizeof kMagic;
+    const std::size_t n_body = bytes.size() - sizeof kMagic;
+    detail::ByteReader head(body, n_body, what);
+    const auto version = head.get<std::uint32_t>();
+    if (version != kFileVersion)
+      throw std::runtime_error(what + ": unsupported file version " + std::to_string(version) + " (this build reads " +
+                               std::to_string(kFileVersion) + ")");
+    const auto scalar_bytes = head.get<std::uint32_t>();
+    if (scalar_bytes != sizeof(Scalar))
+      throw std::runtime_error(what + ": the file holds a " + std::to_string(8 * scalar_bytes) + "-bit map, not " +
+                               std::to_string(8 * sizeof(Scalar)) + "-bit");
+    if (head.get<std::uint32_t>() != kByteOrderMark) throw std::runtime_error(what + ": written with another byte order");
+    if (n_body < 8 + 12) throw std::runtime_error(what + ": file is truncated");
+    std::uint64_t stored_sum;
+    std::memcpy(&stored_sum, body + n_body - 8, 8);
+    if (detail::fnv1a64(body, n_body - 8) != stored_sum)
+      throw std::runtime_error(what + ": checksum mismatch (the file is corrupted or truncated)");
+
+    detail::ByteReader r(body + 12, n_body - 8 - 12, what);
+    Settings st;
+    st.voxel_size_m = r.get<Scalar>();
+    st.points_to_first_fit = r.get<std::uint32_t>();
+    st.points_to_converge = r.get<std::uint32_t>();
+    st.fit.min_points = static_cast<std::size_t>(r.get<std::uint64_t>());
+    st.fit.planarity_max_min_eigenvalue_m2 = r.get<Scalar>();
+    st.fit.planarity_min_mid_to_min_ratio = r.get<Scalar>();
+    st.fit.degenerate_eigenvalue_ratio = r.get<Scalar>();
+    st.fit.compensate_noise_bias = r.get<std::uint8_t>() != 0;
+    st.fit.max_slope_variance = r.get<Scalar>();
+    st.merging = r.get<std::uint8_t>() != 0;
+    st.fusion = static_cast<FusionMode>(r.get<std::uint8_t>());
+    st.merge_neighbourhood = r.get<std::int32_t>();
+    st.coplanarity_confidence = r.get<double>();
+    st.reliable_extent_ratio = r.get<Scalar>();
+    st.max_normal_angle_rad = r.get<Scalar>();
+    st.max_offset_m = r.get<Scalar>();
+    st.max_voxels = static_cast<std::size_t>(r.get<std::uint64_t>());
+    st.eviction_fraction = r.get<double>();
+    VoxelMap map = [&] {
+      try {
+        return VoxelMap(st);
+      } catch (const std::invalid_argument& e) {
+        throw std::runtime_error(what + ": invalid settings in the file: " + e.what());
+      }
+    }();
+    map.stamp_ = r.get<std::uint32_t>();
+    const auto n = r.get<std::uint64_t>();
+    const std::size_t min_record = 12 + 4 + 1 + 4 + 1;
+    if (n > r.remaining() / min_record) throw std::runtime_error(what + ": voxel count " + std::to_string(n) + " exceeds the file");
+    if (st.max_voxels > 0 && n > st.max_voxels) throw std::runtime_error(what + ": more voxels than max_voxels");
+    std::vector<std::uint32_t> roots(static_cast<std::size_t>(n));
+    map.voxels_.reserve(static_cast<std::size_t>(n));
+    for (std::size_t v = 0; v < n; ++v) {
+      Voxel vx;
+      vx.key.x = r.get<std::int32_t>();
+      vx.key.y = r.get<std::int32_t>();
+      vx.key.z = r.get<std::int32_t>();
+      const std::string id = what + ": voxel " + std::to_string(v) + ": ";
+      for (const std::int32_t c : {vx.key.x, vx.key.y, vx.key.z})
+        if (std::abs(static_cast<std::int64_t>(c)) > kMaxVoxelKeyComponent) throw std::runtime_error(id + "key out of range");
+      vx.last_hit = r.get<std::uint32_t>();
+      const auto state = r.get<std::uint8_t>();
+      if (state > static_cast<std::uint8_t>(State::kNonPlanar)) throw std::runtime_error(id + "invalid state");
+      vx.state = static_cast<State>(state);
+      roots[v] = r.get<std::uint32_t>();
+      if (roots[v] >= n) throw std::runtime_error(id + "root out of range");
+      if (r.get<std::uint8_t>() != 0) {
+        auto pl = std::make_unique<Payload>(Vector3::Zero());
+        pl->has_plane = r.get<std::uint8_t>() != 0;
+        pl->reliable = r.get<std::uint8_t>() != 0;
+        const auto axis = r.get<std::uint8_t>();
+        if (axis > 2) throw std::runtime_error(id + "invalid main axis");
+        const Vector3 anchor = getMatrix<Vector3>(r), params = getMatrix<Vector3>(r);
+        const Matrix3 cov = getMatrix<Matrix3>(r);
+        pl->plane = Plane<Scalar>(static_cast<Axis>(axis), anchor, params, cov);
+        typename PlaneAccumulator<Scalar>::RawState raw;
+        raw.anchor = getMatrix<Vector3>(r);
+        raw.mean = getMatrix<Vector3>(r);
+        raw.scatter = getMatrix<Matrix3>(r);
+        raw.cov_moments = getMatrix<typename PlaneAccumulator<Scalar>::MomentMatrix>(r);
+        raw.count = r.get<std::uint64_t>();
+        raw.anchored = r.get<std::uint8_t>() != 0;
+        auto acc = PlaneAccumulator<Scalar>::fromRawState(raw);
+        if (!acc) throw std::runtime_error(id + "invalid moments");
+        pl->acc = *acc;
+        vx.payload = std::move(pl);
+      }
+      if (map.table_.find(vx.key) != VoxelHashTable::kEmpty) throw std::runtime_error(id + "duplicate key");
+      map.table_.insert(vx.key, static_cast<std::uint32_t>(v));
+      map.voxels_.push_back(std::move(vx));
+      map.forest_.makeNode();
+    }
+    if (r.remaining() != 0) throw std::runtime_error(what + ": " + std::to_string(r.remaining()) + " unexpected bytes at the end");
+    for (std::size_t v = 0; v < n; ++v) {
+      const std::uint32_t root = roots[v];
+      if (root == v) continue;
+      if (roots[root] != root) throw std::runtime_error(what + ": voxel " + std::to_string(v) + ": its root is not a root");
+      map.forest_.unite(root, static_cast<std::uint32_t>(v));
+    }
+    const std::string bad = map.checkInvariants();
+    if (!bad.empty()) throw std::runtime_error(what + ": inconsistent map: " + bad);
+    return map;
+  }
+
   void clear() {
     table_.clear();
     voxels_.clear();
@@ -298,9 +608,83 @@ class VoxelMap {
 
   struct Voxel {
     VoxelKey key;
+    std::uint32_t last_hit = 0;  // insert call that last added a point (eviction order)
     State state = State::kCollecting;
     std::unique_ptr<Payload> payload;  // collecting voxels and fathers only
   };
+
+  static constexpr char kMagic[8] = {'V', 'M', 'P', 'P', 'M', 'A', 'P', '\0'};
+  static constexpr std::uint32_t kFileVersion = 1;
+  static constexpr std::uint32_t kByteOrderMark = 0x01020304u;
+
+  template <typename M>
+  static void putMatrix(detail::ByteWriter& w, const M& m) {
+    for (Eigen::Index i = 0; i < m.size(); ++i) w.put(static_cast<Scalar>(m.data()[i]));
+  }
+  template <typename M>
+  static M getMatrix(detail::ByteReader& r) {
+    M m;
+    for (Eigen::Index i = 0; i < m.size(); ++i) m.data()[i] = r.get<Scalar>();
+    return m;
+  }
+
+  void clearKeepingCapacity() {
+    table_.reset();
+    voxels_.clear();
+    forest_.clear();
+    newly_converged_.clear();
+  }
+
+  /// Keeps the voxels for which keep(voxel) is true (called once per voxel in id order), in place:
+  /// ids are renumbered densely in the same order, the table and forest are rebuilt within their
+  /// capacity. A tree whose root goes but which keeps members moves the father's record to its first
+  /// surviving member.
+  template <typename Keep>
+  EvictionResult compact(Keep&& keep) {
+    EvictionResult res;
+    const std::size_t n = voxels_.size();
+    std::vector<std::uint32_t> new_id(n, VoxelHashTable::kEmpty);
+    std::uint32_t next = 0;
+    for (std::size_t v = 0; v < n; ++v)
+      if (keep(static_cast<const Voxel&>(voxels_[v]))) new_id[v] = next++;
+    res.evicted_voxels = n - next;
+    if (res.evicted_voxels == 0) return res;
+    // Trees: (new root, new member) pairs of the survivors; move orphaned father records.
+    std::vector<std::pair<std::uint32_t, std::uint32_t>> links;
+    for (std::uint32_t r = 0; r < n; ++r) {
+      if (voxels_[r].state != State::kConverged || !forest_.isRoot(r)) continue;
+      std::uint32_t heir = new_id[r] != VoxelHashTable::kEmpty ? r : VoxelHashTable::kEmpty;
+      forest_.forEachMember(r, [&](std::uint32_t m) {
+        if (heir == VoxelHashTable::kEmpty && new_id[m] != VoxelHashTable::kEmpty) heir = m;
+      });
+      if (heir == VoxelHashTable::kEmpty) {
+        ++res.fathers_removed;
+        continue;
+      }
+      if (heir != r) {
+        voxels_[heir].payload = std::move(voxels_[r].payload);
+        ++res.fathers_rehomed;
+      }
+      forest_.forEachMember(r, [&](std::uint32_t m) {
+        if (m != heir && new_id[m] != VoxelHashTable::kEmpty) links.emplace_back(new_id[heir], new_id[m]);
+      });
+    }
+    for (std::size_t v = 0; v < n; ++v)
+      if (new_id[v] != VoxelHashTable::kEmpty && new_id[v] != v) voxels_[new_id[v]] = std::move(voxels_[v]);
+    voxels_.erase(voxels_.begin() + next, voxels_.end());
+    table_.reset();
+    forest_.clear();
+    for (std::uint32_t v = 0; v < next; ++v) {
+      table_.insert(voxels_[v].key, v);
+      forest_.makeNode();
+    }
+    for (const auto& [root, member] : links) forest_.unite(root, member);
+    std::size_t k = 0;
+    for (const std::uint32_t v : newly_converged_)
+      if (new_id[v] != VoxelHashTable::kEmpty) newly_converged_[k++] = new_id[v];
+    newly_converged_.resize(k);
+    return res;
+  }
 
   void finishInsert(InsertResult& res) {
     res.newly_converged = newly_converged_.size();
@@ -319,9 +703,15 @@ class VoxelMap {
     }
     std::uint32_t v = table_.find(*key);
     if (v == VoxelHashTable::kEmpty) {
+      if (settings_.max_voxels > 0 && voxels_.size() >= settings_.max_voxels) {
+        const auto batch = static_cast<std::size_t>(std::ceil(settings_.eviction_fraction * double(settings_.max_voxels)));
+        const EvictionResult ev = evictLeastRecentlyHit(batch);
+        res.evicted_voxels += ev.evicted_voxels;
+      }
       v = static_cast<std::uint32_t>(voxels_.size());
       Voxel vx;
       vx.key = *key;
+      vx.last_hit = stamp_;
       vx.payload = std::make_unique<Payload>(key->template centre<Scalar>(settings_.voxel_size_m));
       // Validate before creating the voxel so that a rejected point leaves no empty voxel behind.
       if (!vx.payload->acc.add(p, cov)) {
@@ -333,6 +723,7 @@ class VoxelMap {
       table_.insert(*key, v);
     } else {
       Voxel& vx = voxels_[v];
+      vx.last_hit = stamp_;
       if (vx.state != State::kCollecting) {
         ++res.accepted;  // a frozen voxel ignores further points (paper §III-C-2)
         return;
@@ -531,6 +922,7 @@ class VoxelMap {
   std::vector<Voxel> voxels_;  // id = forest node id
   PlaneForest forest_;
   std::vector<std::uint32_t> newly_converged_;
+  std::uint32_t stamp_ = 0;  // insert calls so far
 };
 
 using VoxelMapf = VoxelMap<float>;

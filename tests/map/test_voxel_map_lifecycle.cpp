@@ -1,0 +1,311 @@
+// Map life cycle: save/load round trip and damaged files, eviction consistent with merging
+// (randomised operation sequences with invariant checks), a memory-bounded soak over a 2.5 km
+// simulated drive, and a bad-input sweep with the invariants checked after each case.
+#include <catch2/catch.hpp>
+
+#include <limits>
+#include <sstream>
+#include <string>
+#include <vector>
+
+#include <vmpp/map/voxel_map.hpp>
+#include <vmpp/residual/point_to_plane.hpp>
+
+#include "support/test_support.hpp"
+
+namespace {
+
+template <typename S>
+struct Cloud {
+  std::vector<vmpp::Vec3<S>> p;
+  std::vector<vmpp::Mat3<S>> cov;
+};
+
+/// Floor, two walls, a 5 cm step and a tilted ramp around `origin`, 2 cm noise.
+template <typename S>
+Cloud<S> roomScene(std::mt19937_64& rng, const Eigen::Vector3d& origin, int per_surface) {
+  Cloud<S> c;
+  const double sigma = 0.02;
+  const auto add = [&](const Eigen::Vector3d& o, const Eigen::Vector3d& e1, const Eigen::Vector3d& e2) {
+    for (int i = 0; i < per_surface; ++i) {
+      const Eigen::Vector3d p = origin + o + vmpp_test::uniform(rng, 0, 1) * e1 + vmpp_test::uniform(rng, 0, 1) * e2 +
+                                sigma * vmpp_test::gaussVec(rng);
+      c.p.push_back(p.cast<S>());
+      c.cov.push_back((sigma * sigma * Eigen::Matrix3d::Identity()).cast<S>());
+    }
+  };
+  add({0, 0, 0}, {8, 0, 0}, {0, 8, 0});
+  add({0, 0, 0}, {8, 0, 0}, {0, 0, 3});
+  add({0, 0, 0}, {0, 8, 0}, {0, 0, 3});
+  add({4, 4, 0.05}, {2, 0, 0}, {0, 2, 0});
+  add({1, 5, 0}, {2, 0, 1}, {0, 2, 0});
+  return c;
+}
+
+template <typename S>
+void insertCloud(vmpp::VoxelMap<S>& map, const Cloud<S>& c, std::size_t batch = 5000) {
+  for (std::size_t b = 0; b < c.p.size(); b += batch) {
+    const std::size_t e = std::min(c.p.size(), b + batch);
+    map.insert(std::vector<vmpp::Vec3<S>>(c.p.begin() + long(b), c.p.begin() + long(e)),
+               std::vector<vmpp::Mat3<S>>(c.cov.begin() + long(b), c.cov.begin() + long(e)));
+  }
+}
+
+template <typename S>
+std::string saved(const vmpp::VoxelMap<S>& map) {
+  std::ostringstream out(std::ios::binary);
+  map.save(out);
+  return out.str();
+}
+
+template <typename S>
+vmpp::VoxelMap<S> loaded(const std::string& bytes) {
+  std::istringstream in(bytes, std::ios::binary);
+  return vmpp::VoxelMap<S>::load(in);
+}
+
+}  // namespace
+
+TEMPLATE_TEST_CASE("save/load round trip gives identical query and match results", "[voxel_map][io]", float, double) {
+  using S = TestType;
+  auto rng = vmpp_test::makeRng(101);
+  vmpp::VoxelMapSettings<S> st;
+  st.fusion = vmpp::FusionMode::kInformation;  // a non-default setting must survive too
+  vmpp::VoxelMap<S> map(st);
+  insertCloud(map, roomScene<S>(rng, {3, -2, 1}, 30000));
+  REQUIRE(map.stats().fathers > 0);
+  REQUIRE(map.stats().kids > 0);
+  REQUIRE(map.stats().collecting > 0);
+  const std::string bytes = saved(map);
+  const auto copy = loaded<S>(bytes);
+  CHECK(copy.checkInvariants().empty());
+  CHECK(copy.settings().fusion == vmpp::FusionMode::kInformation);
+  const auto a = map.stats(), b = copy.stats();
+  CHECK(a.voxels == b.voxels);
+  CHECK(a.fathers == b.fathers);
+  CHECK(a.kids == b.kids);
+  CHECK(a.collecting == b.collecting);
+  CHECK(a.points_held == b.points_held);
+
+  // Localisation: match against the loaded map without inserting; identical to the original.
+  const vmpp::PointToPlaneMatcher<S> m1(map), m2(copy);
+  const vmpp::PointNoiseModel<S> noise;
+  const auto queries = roomScene<S>(rng, {3, -2, 1}, 2000);
+  const Eigen::Transform<S, 3, Eigen::Isometry> T = Eigen::Transform<S, 3, Eigen::Isometry>::Identity();
+  std::vector<vmpp::PointToPlaneResidual<S>> r1, r2;
+  m1.matchAll(queries.p, T, noise, r1);
+  m2.matchAll(queries.p, T, noise, r2);
+  REQUIRE(r1.size() == r2.size());
+  REQUIRE(r1.size() > queries.p.size() / 2);
+  std::size_t same = 0;
+  for (std::size_t i = 0; i < r1.size(); ++i)
+    same += (r1[i].h == r2[i].h && r1[i].variance == r2[i].variance && r1[i].J_pose == r2[i].J_pose &&
+             r1[i].father_id == r2[i].father_id && r1[i].point_index == r2[i].point_index)
+                ? 1
+                : 0;
+  CHECK(same == r1.size());
+  // Saving the copy gives the same bytes: nothing was lost or reinterpreted.
+  CHECK(saved(copy) == bytes);
+
+  // The loaded map keeps working: inserting more converges and merges as usual.
+  auto more = loaded<S>(bytes);
+  insertCloud(more, roomScene<S>(rng, {3, -2, 1}, 5000));
+  CHECK(more.checkInvariants().empty());
+}
+
+TEST_CASE("damaged map files give a clear error and no map", "[voxel_map][io][bad_input]") {
+  auto rng = vmpp_test::makeRng(102);
+  vmpp::VoxelMapd map;
+  insertCloud(map, roomScene<double>(rng, {0, 0, 0}, 10000));
+  const std::string good = saved(map);
+  REQUIRE(good.size() > 1000);
+
+  const auto fails = [](const std::string& bytes, const std::string& expect) {
+    std::istringstream in(bytes, std::ios::binary);
+    CHECK_THROWS_WITH(vmpp::VoxelMapd::load(in), Catch::Contains(expect));
+  };
+  fails("", "bad magic");
+  fails("PLY\n garbage", "bad magic");
+  for (const std::size_t n : {std::size_t{8}, std::size_t{12}, std::size_t{30}, good.size() / 2, good.size() - 1})
+    fails(good.substr(0, n), n <= 20 ? "truncated" : "checksum mismatch");
+  std::string flipped = good;
+  flipped[good.size() / 3] = static_cast<char>(flipped[good.size() / 3] ^ 0x10);
+  fails(flipped, "checksum mismatch");
+  std::string version = good;
+  version[8] = 7;  // u32 version right after the magic
+  fails(version, "unsupported file version 7");
+  vmpp::VoxelMapf fmap;
+  fails(saved(fmap), "32-bit map, not 64-bit");
+}
+
+TEST_CASE("evicting a father's root voxel keeps the father plane for its remaining kids", "[voxel_map][eviction]") {
+  auto rng = vmpp_test::makeRng(103);
+  vmpp::VoxelMapd map;
+  insertCloud(map, roomScene<double>(rng, {0, 0, 0}, 40000));
+  // The father with most kids and the plane its kids see.
+  std::uint32_t best = 0, best_kids = 0;
+  map.forEachFather([&](std::uint32_t id, const vmpp::Planed&, std::uint32_t kids) {
+    if (kids > best_kids) {
+      best = id;
+      best_kids = kids;
+    }
+  });
+  REQUIRE(best_kids > 20);
+  vmpp::VoxelKey root_key{}, kid_key{};
+  map.forEachConvergedVoxel([&](std::uint32_t v, const vmpp::VoxelKey& k, std::uint32_t father) {
+    if (v == best) root_key = k;
+    else if (father == best) kid_key = k;
+  });
+  const auto before = map.lookup(kid_key);
+  REQUIRE(before);
+  const Eigen::Vector3d params = before->plane->params();
+  const Eigen::Matrix3d cov = before->plane->covariance();
+  const auto res = map.evictIf([&](const vmpp::VoxelKey& k) { return k == root_key; });
+  CHECK(res.evicted_voxels == 1);
+  CHECK(res.fathers_rehomed == 1);
+  CHECK(res.fathers_removed == 0);
+  CHECK(map.checkInvariants().empty());
+  CHECK_FALSE(map.lookup(root_key));
+  const auto after = map.lookup(kid_key);
+  REQUIRE(after);
+  CHECK(after->plane->params() == params);
+  CHECK(after->plane->covariance() == cov);
+  std::uint32_t kids_now = 0;
+  map.forEachFather([&](std::uint32_t id, const vmpp::Planed&, std::uint32_t kids) {
+    if (id == after->father_id) kids_now = kids;
+  });
+  CHECK(kids_now == best_kids - 1);  // the heir became the root
+}
+
+TEST_CASE("randomised inserts and evictions keep every invariant", "[voxel_map][eviction][invariants]") {
+  auto rng = vmpp_test::makeRng(104);
+  vmpp::VoxelMapSettings<double> st;
+  st.max_voxels = 3000;
+  vmpp::VoxelMapd map(st);
+  for (int op = 0; op < 300; ++op) {
+    const int kind = static_cast<int>(vmpp_test::uniform(rng, 0, 10));
+    if (kind < 7) {
+      const Eigen::Vector3d o(vmpp_test::uniform(rng, -30, 30), vmpp_test::uniform(rng, -30, 30), 0);
+      insertCloud(map, roomScene<double>(rng, o, 400));
+    } else if (kind < 9) {
+      const Eigen::Vector3d c(vmpp_test::uniform(rng, -30, 30), vmpp_test::uniform(rng, -30, 30), 0);
+      map.evictOutside(c, vmpp_test::uniform(rng, 5, 40));
+    } else {
+      map.evictLeastRecentlyHit(static_cast<std::size_t>(vmpp_test::uniform(rng, 0, 500)));
+    }
+    const std::string bad = map.checkInvariants();
+    INFO("operation " << op << " kind " << kind);
+    REQUIRE(bad.empty());
+    REQUIRE(map.stats().voxels <= st.max_voxels);
+  }
+  CHECK_THROWS_WITH(map.evictOutside(Eigen::Vector3d(0, 0, std::nan("")), 1.0), Catch::Contains("finite"));
+}
+
+TEST_CASE("soak: 1e7 points over a 2.5 km drive stay under the memory bound", "[voxel_map][eviction][soak]") {
+  // A simulated street drive: every metre a scan of 4000 points on the road and on two building
+  // fronts within 30 m of the sensor, 2 cm noise; 2500 scans = 1e7 points, 2.5 km.
+  vmpp::VoxelMapSettings<double> st;
+  st.max_voxels = 60000;
+  vmpp::VoxelMapd map(st);
+  const std::size_t bound = map.memoryBoundBytes();
+  REQUIRE(bound > 0);
+  auto rng = vmpp_test::makeRng(105);
+  const double sigma = 0.02;
+  std::vector<Eigen::Vector3d> p(4000);
+  std::vector<Eigen::Matrix3d> c(4000, sigma * sigma * Eigen::Matrix3d::Identity());
+  std::size_t points = 0, peak_after_1km = 0, peak = 0, evicted = 0;
+  for (int scan = 0; scan < 2500; ++scan) {
+    const double x0 = scan;  // metres along the street
+    for (std::size_t i = 0; i < p.size(); ++i) {
+      const double x = x0 + vmpp_test::uniform(rng, -30, 30);
+      const int surf = static_cast<int>(i % 3);
+      const double y = surf == 0 ? vmpp_test::uniform(rng, -8, 8) : (surf == 1 ? -8.0 : 8.0);
+      const double z = surf == 0 ? 0.0 : vmpp_test::uniform(rng, 0, 10);
+      p[i] = Eigen::Vector3d(x, y, z) + sigma * vmpp_test::gaussVec(rng);
+    }
+    evicted += map.insert(p, c).evicted_voxels;
+    points += p.size();
+    if (scan % 25 == 0 || scan == 2499) {
+      const auto s = map.stats();
+      peak = std::max(peak, s.bytes_held);
+      if (x0 >= 1000) peak_after_1km = std::max(peak_after_1km, s.bytes_held);
+      REQUIRE(s.voxels <= st.max_voxels);
+      REQUIRE(s.bytes_held <= bound);
+    }
+    if (scan % 500 == 0) REQUIRE(map.checkInvariants().empty());
+  }
+  WARN("soak: " << points << " points over 2.5 km, peak bytes " << peak << " (after 1 km " << peak_after_1km
+                << "), bound " << bound << ", evicted " << evicted << " voxels");
+  CHECK(points >= 10000000);
+  CHECK(peak_after_1km <= bound);
+  CHECK(evicted > 0);
+  // The map still serves the current neighbourhood.
+  CHECK(map.lookup(Eigen::Vector3d(2499, 0, 0)).has_value());
+}
+
+TEST_CASE("bad input sweep: every case gives a status or a named error, and the map stays consistent",
+          "[voxel_map][bad_input][invariants]") {
+  auto rng = vmpp_test::makeRng(106);
+  vmpp::VoxelMapd map;
+  insertCloud(map, roomScene<double>(rng, {0, 0, 0}, 5000));
+  const auto before = map.stats();
+  const double nan = std::numeric_limits<double>::quiet_NaN(), inf = std::numeric_limits<double>::infinity();
+  const Eigen::Matrix3d good_cov = 4e-4 * Eigen::Matrix3d::Identity();
+  const auto one = [&](const Eigen::Vector3d& p, const Eigen::Matrix3d& c) {
+    return map.insert(std::vector<Eigen::Vector3d>{p}, std::vector<Eigen::Matrix3d>{c});
+  };
+  // Each case: the status says why, nothing is stored, invariants hold.
+  CHECK(one({nan, 0, 0}, good_cov).rejected_invalid == 1);
+  CHECK(one({0, inf, 0}, good_cov).rejected_invalid == 1);
+  // 1e9 m is inside the key range of 0.5 m voxels (±1.07e9 m): accepted, a voxel of its own far away.
+  CHECK(one({1e9, 0, 0}, good_cov).accepted == 1);
+  CHECK_FALSE(map.lookup(Eigen::Vector3d(1e9, 0, 0)));  // one point: no plane
+  CHECK(one({2e9, 0, 0}, good_cov).rejected_range == 1);
+  CHECK(one({-1e9, 3e9, 1e9}, good_cov).rejected_range == 1);
+  CHECK(one({1e300, 0, 0}, good_cov).rejected_range == 1);
+  // A zero covariance is a valid (noise-free) point: accepted.
+  CHECK(one({1, 1, 1}, Eigen::Matrix3d::Zero()).accepted == 1);
+  CHECK(one({1, 1, 1}, -good_cov).rejected_invalid == 1);
+  Eigen::Matrix3d nan_cov = good_cov;
+  nan_cov(1, 2) = nan;
+  CHECK(one({1, 1, 1}, nan_cov).rejected_invalid == 1);
+  const auto empty = map.insert(std::vector<Eigen::Vector3d>{}, std::vector<Eigen::Matrix3d>{});
+  CHECK(empty.accepted == 0);
+  CHECK_THROWS_WITH(map.insert(std::vector<Eigen::Vector3d>(2), std::vector<Eigen::Matrix3d>(1)),
+                    Catch::Contains("2 points but 1 covariances"));
+  // Body-frame insert with a NaN pose or a NaN pose covariance: every point rejected, none stored.
+  Eigen::Isometry3d bad_pose = Eigen::Isometry3d::Identity();
+  bad_pose.translation().x() = nan;
+  const vmpp::PointNoiseModeld noise;
+  CHECK(map.insert(std::vector<Eigen::Vector3d>(10, Eigen::Vector3d(1, 2, 3)), bad_pose, noise).rejected_invalid == 10);
+  vmpp::Mat6<double> bad_cov_pose = vmpp::Mat6<double>::Identity();
+  bad_cov_pose(0, 0) = nan;
+  CHECK(map.insert(std::vector<Eigen::Vector3d>(10, Eigen::Vector3d(1, 2, 3)), Eigen::Isometry3d::Identity(), noise,
+                   bad_cov_pose)
+            .rejected_invalid == 10);
+  CHECK(map.checkInvariants().empty());
+  const auto after = map.stats();
+  CHECK(after.fathers == before.fathers);
+  CHECK(after.points_held == before.points_held + 2);  // the 1e9 m point and the zero-covariance point
+  CHECK(after.voxels <= before.voxels + 2);
+  // Queries with bad input answer "nothing".
+  CHECK_FALSE(map.lookup(Eigen::Vector3d(nan, 0, 0)));
+  CHECK_FALSE(map.lookup(Eigen::Vector3d(1e12, 0, 0)));
+  const vmpp::PointToPlaneMatcher<double> matcher(map);
+  CHECK_FALSE(matcher.match(Eigen::Vector3d(nan, 0, 0), Eigen::Isometry3d::Identity(), good_cov));
+  CHECK_FALSE(matcher.match(Eigen::Vector3d(1, 1, 0), bad_pose, good_cov));
+  CHECK_FALSE(matcher.match(Eigen::Vector3d(1, 1, 0), Eigen::Isometry3d::Identity(), nan_cov));
+  // Invalid settings name the field.
+  vmpp::VoxelMapSettings<double> st;
+  st.max_voxels = 5;
+  CHECK_THROWS_WITH(vmpp::VoxelMapd(st), Catch::Contains("max_voxels"));
+  st = {};
+  st.eviction_fraction = 0;
+  CHECK_THROWS_WITH(vmpp::VoxelMapd(st), Catch::Contains("eviction_fraction"));
+  st = {};
+  st.voxel_size_m = nan;
+  CHECK_THROWS_WITH(vmpp::VoxelMapd(st), Catch::Contains("voxel_size_m"));
+  vmpp::ResidualSettings<double> rs;
+  rs.gate_sigma = -1;
+  CHECK_THROWS_WITH(vmpp::PointToPlaneMatcher<double>(map, rs), Catch::Contains("gate_sigma"));
+}
