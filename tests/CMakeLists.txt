@@ -144,3 +144,28 @@ add_test(NAME copy_headers_compile
                  -DCXX=${CMAKE_CXX_COMPILER} "-DEIGEN_INCLUDE=${_eigen_inc}"
                  -DSOURCE=${PROJECT_SOURCE_DIR}/examples/minimal/minimal.cpp
                  -P ${CMAKE_CURRENT_SOURCE_DIR}/cmake/copy_headers_compile.cmake)
+
+# Sanitizers and fuzzing, run from the normal build so that the README's test command (and .ci/run)
+# covers them: an ASan+UBSan build of the unit tests, and libFuzzer over map operations for 60 s.
+if(NOT VMPP_SANITIZE)
+  find_program(VMPP_CLANGXX NAMES clang++-14 clang++)
+  set(_clang "")
+  if(VMPP_CLANGXX)
+    set(_clang ${VMPP_CLANGXX})
+  endif()
+  add_test(NAME sanitizers_asan_ubsan_unit_tests
+           COMMAND ${CMAKE_COMMAND} -DSRC=${PROJECT_SOURCE_DIR} -DBIN=${CMAKE_BINARY_DIR}/sanitize "-DCLANG=${_clang}"
+                   -P ${CMAKE_CURRENT_SOURCE_DIR}/cmake/sanitizer_check.cmake)
+  # The two longest tests start first so that -j2 overlaps them with the rest.
+  set_tests_properties(sanitizers_asan_ubsan_unit_tests PROPERTIES TIMEOUT 1800 COST 10000)
+  if(VMPP_CLANGXX)
+    add_test(NAME fuzz_voxel_map_60s
+             COMMAND ${CMAKE_COMMAND} -DSRC=${PROJECT_SOURCE_DIR} -DBIN=${CMAKE_BINARY_DIR}/fuzz -DCLANG=${VMPP_CLANGXX}
+                     -DCORPUS=${CMAKE_CURRENT_SOURCE_DIR}/fuzz/corpus -DSECONDS=60
+                     -P ${CMAKE_CURRENT_SOURCE_DIR}/cmake/fuzz_check.cmake)
+    set_tests_properties(fuzz_voxel_map_60s PROPERTIES TIMEOUT 900 COST 9000)
+  else()
+    add_test(NAME fuzz_voxel_map_60s COMMAND ${CMAKE_COMMAND} -E echo "clang++-14 not found (bash .ci/install-deps installs it)")
+    set_tests_properties(fuzz_voxel_map_60s PROPERTIES WILL_FAIL TRUE)
+  endif()
+endif()

@@ -1,0 +1,32 @@
+# ctest helper: configure and build the library's unit tests (core, map, residual) with
+# AddressSanitizer + UndefinedBehaviorSanitizer in BIN (from the sources in SRC; with CLANG when
+# given: it compiles these Eigen-heavy tests about twice as fast as g++), then run each; any
+# sanitizer report fails the test. The 1e7-point soak is left to the normal build (it takes minutes
+# under ASan); the randomised eviction sequences run here.
+set(_tests vmpp_test_core vmpp_test_map vmpp_test_residual)
+set(_compiler)
+if(CLANG)
+  set(_compiler -DCMAKE_CXX_COMPILER=${CLANG})
+endif()
+execute_process(COMMAND ${CMAKE_COMMAND} -S ${SRC} -B ${BIN} ${_compiler} -DCMAKE_BUILD_TYPE= -DVMPP_SANITIZE=ON
+                        -DVMPP_BUILD_BENCHMARKS=OFF -DVMPP_HEADER_CHECK=OFF -DVMPP_INSTALL=OFF
+                RESULT_VARIABLE rc OUTPUT_QUIET)
+if(rc)
+  message(FATAL_ERROR "sanitizer build: configure failed (${rc})")
+endif()
+execute_process(COMMAND ${CMAKE_COMMAND} --build ${BIN} -j2 --target ${_tests} RESULT_VARIABLE rc OUTPUT_VARIABLE out
+                ERROR_VARIABLE out)
+if(rc)
+  message(FATAL_ERROR "sanitizer build: build failed (${rc}):\n${out}")
+endif()
+set(ENV{ASAN_OPTIONS} "detect_leaks=1:abort_on_error=0:halt_on_error=1")
+set(ENV{UBSAN_OPTIONS} "print_stacktrace=1:halt_on_error=1")
+foreach(_t IN LISTS _tests)
+  execute_process(COMMAND ${BIN}/tests/${_t} "~[soak]" RESULT_VARIABLE rc OUTPUT_VARIABLE out ERROR_VARIABLE err
+                  WORKING_DIRECTORY ${BIN})
+  string(REGEX MATCH "test cases:[^\n]*|All tests passed[^\n]*" _summary "${out}")
+  message(STATUS "${_t} under ASan+UBSan: ${_summary}")
+  if(rc OR err MATCHES "runtime error|AddressSanitizer|LeakSanitizer")
+    message(FATAL_ERROR "${_t} failed under the sanitizers (exit ${rc}):\n${out}\n${err}")
+  endif()
+endforeach()

@@ -1,0 +1,8 @@
+# libFuzzer target over VoxelMap operations (clang only: configure with CMAKE_CXX_COMPILER=clang++).
+if(NOT CMAKE_CXX_COMPILER_ID STREQUAL "Clang")
+  message(FATAL_ERROR "VMPP_FUZZ needs clang (libFuzzer); configure with -DCMAKE_CXX_COMPILER=clang++-14")
+endif()
+add_executable(vmpp_fuzz_voxel_map fuzz_voxel_map.cpp)
+target_link_libraries(vmpp_fuzz_voxel_map PRIVATE vmpp::vmpp)
+target_compile_options(vmpp_fuzz_voxel_map PRIVATE -O1 -g -fsanitize=fuzzer,address,undefined -fno-sanitize-recover=all)
+target_link_options(vmpp_fuzz_voxel_map PRIVATE -fsanitize=fuzzer,address,undefined)
