@@ -128,3 +128,55 @@ TEST_CASE("plane forest basics", "[forest]") {
   CHECK(members == std::vector<PlaneForest::NodeId>{a, b, c});
   CHECK(f.bytesHeld() >= 3 * 16u);
 }
+
+TEST_CASE("plane forest with detach matches a relabelling reference over 2e4 random operations", "[forest][property]") {
+  // Reference: a class label per node; unite relabels, detach gives the node a fresh label.
+  auto rng = vmpp_test::makeRng(77);
+  PlaneForest f;
+  std::vector<std::uint32_t> label;
+  std::uint32_t next_label = 0;
+  std::vector<char> mark;
+  for (int op = 0; op < 20000; ++op) {
+    const double u = vmpp_test::uniform(rng, 0, 1);
+    if (f.size() < 2 || u < 0.1) {
+      f.makeNode();
+      label.push_back(next_label++);
+      mark.push_back(0);
+      continue;
+    }
+    const auto a = static_cast<PlaneForest::NodeId>(vmpp_test::uniform(rng, 0, double(f.size())));
+    const auto b = static_cast<PlaneForest::NodeId>(vmpp_test::uniform(rng, 0, double(f.size())));
+    if (u < 0.7) {
+      f.unite(a, b);
+      const std::uint32_t la = label[a], lb = label[b];
+      for (auto& l : label)
+        if (l == lb) l = la;
+    } else {
+      const bool was_root = f.isRoot(a);
+      const auto old_root = f.root(a);
+      const auto rest = f.detach(a);
+      label[a] = next_label++;
+      REQUIRE(f.isRoot(a));
+      REQUIRE(f.kidCount(a) == 0);
+      if (rest != PlaneForest::kInvalid) {
+        REQUIRE(treeError(f, rest, mark).empty());
+        if (!was_root) REQUIRE(rest == old_root);
+      }
+    }
+    if (op % 500 == 0 || op == 19999) {
+      // Same partition, depth ≤ 2, kid counts = class sizes − 1.
+      std::map<std::uint32_t, std::uint32_t> l2r, r2l, size;
+      for (std::uint32_t x = 0; x < f.size(); ++x) {
+        const auto r = f.root(x);
+        REQUIRE(f.isRoot(r));
+        REQUIRE(l2r.emplace(label[x], r).first->second == r);
+        REQUIRE(r2l.emplace(r, label[x]).first->second == label[x]);
+        ++size[r];
+      }
+      for (const auto& [r, n] : size) {
+        REQUIRE(f.kidCount(r) + 1u == n);
+        REQUIRE(treeError(f, r, mark).empty());
+      }
+    }
+  }
+}

@@ -309,3 +309,54 @@ TEST_CASE("bad input sweep: every case gives a status or a named error, and the 
   rs.gate_sigma = -1;
   CHECK_THROWS_WITH(vmpp::PointToPlaneMatcher<double>(map, rs), Catch::Contains("gate_sigma"));
 }
+
+TEST_CASE("change detection re-opens voxels of a moved wall and they converge to where it is now",
+          "[voxel_map][change]") {
+  // A 6 m × 3 m wall at x = 0.2 converges (merged); then it is at x = 0.35 (same voxel column).
+  const auto wall = [](std::mt19937_64& rng, double x, int n) {
+    Cloud<double> c;
+    for (int i = 0; i < n; ++i) {
+      c.p.push_back(Eigen::Vector3d(x, vmpp_test::uniform(rng, 0, 6), vmpp_test::uniform(rng, 0, 3)) +
+                    0.01 * vmpp_test::gaussVec(rng));
+      c.cov.push_back(1e-4 * Eigen::Matrix3d::Identity());
+    }
+    return c;
+  };
+  for (const std::uint32_t hits : {0u, 20u}) {
+    auto rng = vmpp_test::makeRng(107);
+    vmpp::VoxelMapSettings<double> st;
+    st.change_hits = hits;
+    vmpp::VoxelMapd map(st);
+    insertCloud(map, wall(rng, 0.2, 20000));
+    REQUIRE(map.stats().fathers >= 1);
+    const auto before = map.lookup(Eigen::Vector3d(0.2, 3, 1.5));
+    REQUIRE(before);
+    CHECK(std::abs(before->plane->signedDistance(Eigen::Vector3d(0.2, 3, 1.5))) < 0.01);
+    std::size_t reopened = 0;
+    const auto moved = wall(rng, 0.35, 40000);
+    for (std::size_t b = 0; b < moved.p.size(); b += 2000) {
+      const auto r = map.insert(std::vector<Eigen::Vector3d>(moved.p.begin() + long(b), moved.p.begin() + long(b + 2000)),
+                                std::vector<Eigen::Matrix3d>(moved.cov.begin() + long(b), moved.cov.begin() + long(b + 2000)));
+      reopened += r.reopened;
+      REQUIRE(map.checkInvariants().empty());
+    }
+    // Fraction of query points on the moved wall whose plane is the new one (|h| < 2 cm).
+    int on_new = 0, total = 0;
+    for (double y = 0.25; y < 6; y += 0.5)
+      for (double z = 0.25; z < 3; z += 0.5) {
+        const Eigen::Vector3d q(0.35, y, z);
+        const auto m = map.lookup(q);
+        ++total;
+        if (m && std::abs(m->plane->signedDistance(q)) < 0.02) ++on_new;
+      }
+    INFO("change_hits " << hits << ": re-opened " << reopened << ", " << on_new << " of " << total
+                        << " cells see the moved wall");
+    if (hits == 0) {
+      CHECK(reopened == 0);
+      CHECK(on_new == 0);  // without change detection the map keeps the old wall
+    } else {
+      CHECK(reopened > 0);
+      CHECK(on_new >= total * 9 / 10);
+    }
+  }
+}

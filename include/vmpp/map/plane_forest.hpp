@@ -56,6 +56,29 @@ class PlaneForest {
     return ra;
   }
 
+  /// Takes `id` out of its tree; the other members stay together. When `id` was the root, its first
+  /// member becomes the root and every member is re-pointed to it (depth stays ≤ 2). Returns the root
+  /// of the remaining tree, or kInvalid when `id` was alone. O(tree size).
+  NodeId detach(NodeId id) {
+    const NodeId r = root(id);
+    if (r == id) {
+      const NodeId heir = nodes_[id].next;
+      if (heir == kInvalid) return kInvalid;
+      for (NodeId n = heir; n != kInvalid; n = nodes_[n].next) nodes_[n].parent = heir;
+      nodes_[heir].tail = nodes_[id].tail;
+      nodes_[heir].kids = nodes_[id].kids - 1;
+      nodes_[id] = Node{id, kInvalid, id, 0};
+      return heir;
+    }
+    NodeId prev = r;
+    while (nodes_[prev].next != id) prev = nodes_[prev].next;
+    nodes_[prev].next = nodes_[id].next;
+    if (nodes_[r].tail == id) nodes_[r].tail = prev;
+    --nodes_[r].kids;
+    nodes_[id] = Node{id, kInvalid, id, 0};
+    return r;
+  }
+
   /// Calls f(node) for every member of the tree rooted at root_id, the root first.
   template <typename F>
   void forEachMember(NodeId root_id, F&& f) const {

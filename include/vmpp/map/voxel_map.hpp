@@ -92,6 +92,15 @@ struct VoxelMapSettings {
   std::size_t max_voxels = 0;
   /// Share of max_voxels evicted at once when the bound is reached (amortises the compaction).
   double eviction_fraction = 0.1;
+  /// Change detection (0: off). A point landing in a converged voxel is compared with the voxel's
+  /// father plane: beyond change_gate_sigma (point and plane uncertainty) it moves the voxel's score
+  /// one step towards its side of the plane, within the gate one step back towards 0. When the score
+  /// reaches ±change_hits — persistently contradicted, from one side — the voxel leaves its father
+  /// and collects afresh, so it can converge to the surface that is there now. The father keeps its
+  /// plane for its remaining kids (kids hold no moments of their own, so it cannot be refitted
+  /// without the detached voxel).
+  std::uint32_t change_hits = 0;
+  Scalar change_gate_sigma = Scalar(4);
 
   void validate() const {
     auto fail = [](const char* field, const std::string& why) {
@@ -114,6 +123,9 @@ struct VoxelMapSettings {
     if (max_voxels > (std::size_t{1} << 31)) fail("max_voxels", "must be at most 2^31");
     if (max_voxels != 0 && max_voxels < 16) fail("max_voxels", "must be 0 (unbounded) or at least 16");
     if (!(eviction_fraction > 0.0 && eviction_fraction <= 0.5)) fail("eviction_fraction", "must be in (0, 0.5]");
+    if (change_hits > 30000) fail("change_hits", "must be at most 30000");
+    if (!std::isfinite(change_gate_sigma) || !(change_gate_sigma > Scalar(0)))
+      fail("change_gate_sigma", "must be finite and > 0");
     fit.validate();
   }
 };
@@ -132,6 +144,7 @@ struct InsertResult {
   std::size_t merge_rejected_residual = 0;  ///< a low-extent plane whose points do not fit the father
   std::size_t merge_skipped_unreliable = 0;  ///< both planes of low extent: not compared
   std::size_t evicted_voxels = 0;  ///< voxels evicted to stay within VoxelMapSettings::max_voxels
+  std::size_t reopened = 0;        ///< converged voxels re-opened by change detection
 };
 
 /// Counts of the map, and the bytes its containers hold.
@@ -441,6 +454,8 @@ class VoxelMap {
     w.put(st.max_offset_m);
     w.put(static_cast<std::uint64_t>(st.max_voxels));
     w.put(st.eviction_fraction);
+    w.put(st.change_hits);
+    w.put(st.change_gate_sigma);
     w.put(stamp_);
     w.put(static_cast<std::uint64_t>(voxels_.size()));
     for (std::uint32_t v = 0; v < voxels_.size(); ++v) {
@@ -450,6 +465,7 @@ class VoxelMap {
       w.put(vx.key.z);
       w.put(vx.last_hit);
       w.put(static_cast<std::uint8_t>(vx.state));
+      w.put(vx.change_score);
       w.put(forest_.root(v));
       w.put(static_cast<std::uint8_t>(vx.payload ? 1 : 0));
       if (!vx.payload) continue;
@@ -522,6 +538,8 @@ class VoxelMap {
     st.max_offset_m = r.get<Scalar>();
     st.max_voxels = static_cast<std::size_t>(r.get<std::uint64_t>());
     st.eviction_fraction = r.get<double>();
+    st.change_hits = r.get<std::uint32_t>();
+    st.change_gate_sigma = r.get<Scalar>();
     VoxelMap map = [&] {
       try {
         return VoxelMap(st);
@@ -531,7 +549,7 @@ class VoxelMap {
     }();
     map.stamp_ = r.get<std::uint32_t>();
     const auto n = r.get<std::uint64_t>();
-    const std::size_t min_record = 12 + 4 + 1 + 4 + 1;
+    const std::size_t min_record = 12 + 4 + 1 + 2 + 4 + 1;
     if (n > r.remaining() / min_record) throw std::runtime_error(what + ": voxel count " + std::to_string(n) + " exceeds the file");
     if (st.max_voxels > 0 && n > st.max_voxels) throw std::runtime_error(what + ": more voxels than max_voxels");
     std::vector<std::uint32_t> roots(static_cast<std::size_t>(n));
@@ -548,6 +566,7 @@ class VoxelMap {
       const auto state = r.get<std::uint8_t>();
       if (state > static_cast<std::uint8_t>(State::kNonPlanar)) throw std::runtime_error(id + "invalid state");
       vx.state = static_cast<State>(state);
+      vx.change_score = r.get<std::int16_t>();
       roots[v] = r.get<std::uint32_t>();
       if (roots[v] >= n) throw std::runtime_error(id + "root out of range");
       if (r.get<std::uint8_t>() != 0) {
@@ -610,6 +629,7 @@ class VoxelMap {
     VoxelKey key;
     std::uint32_t last_hit = 0;  // insert call that last added a point (eviction order)
     State state = State::kCollecting;
+    std::int16_t change_score = 0;  // change detection: signed count of contradicting points
     std::unique_ptr<Payload> payload;  // collecting voxels and fathers only
   };
 
@@ -726,6 +746,7 @@ class VoxelMap {
       vx.last_hit = stamp_;
       if (vx.state != State::kCollecting) {
         ++res.accepted;  // a frozen voxel ignores further points (paper §III-C-2)
+        if (settings_.change_hits > 0 && vx.state == State::kConverged && observeChange(v, p, cov)) ++res.reopened;
         return;
       }
       if (!vx.payload->acc.add(p, cov)) {
@@ -735,6 +756,37 @@ class VoxelMap {
     }
     ++res.accepted;
     updateVoxel(v);
+  }
+
+  /// Change detection (VoxelMapSettings::change_hits): returns true when voxel v was re-opened.
+  bool observeChange(std::uint32_t v, const Vector3& p, const Matrix3& cov) {
+    Voxel& vx = voxels_[v];
+    const Plane<Scalar>& plane = voxels_[forest_.root(v)].payload->plane;
+    Vector3 n;
+    const Scalar h = plane.signedDistance(p, nullptr, &n);
+    const Scalar var = n.dot(cov * n) + plane.signedDistanceVariance(p);
+    if (!(var > Scalar(0)) || !std::isfinite(h)) return false;
+    const Scalar gate = settings_.change_gate_sigma;
+    if (h * h > gate * gate * var) {
+      vx.change_score = static_cast<std::int16_t>(vx.change_score + (h > 0 ? 1 : -1));
+    } else if (vx.change_score != 0) {
+      vx.change_score = static_cast<std::int16_t>(vx.change_score + (vx.change_score > 0 ? -1 : 1));
+    }
+    if (static_cast<std::uint32_t>(std::abs(int(vx.change_score))) < settings_.change_hits) return false;
+    reopen(v);
+    return true;
+  }
+
+  /// Takes converged voxel v out of its tree (a root hands the father's record to its first kid) and
+  /// lets it collect afresh.
+  void reopen(std::uint32_t v) {
+    Voxel& vx = voxels_[v];
+    const bool was_root = forest_.isRoot(v);
+    const std::uint32_t rest = forest_.detach(v);
+    if (was_root && rest != PlaneForest::kInvalid) voxels_[rest].payload = std::move(vx.payload);
+    vx.payload = std::make_unique<Payload>(vx.key.template centre<Scalar>(settings_.voxel_size_m));
+    vx.state = State::kCollecting;
+    vx.change_score = 0;
   }
 
   /// Life cycle (paper §III-C-2): fit once enough points, refit while collecting, converge or give up
@@ -764,6 +816,7 @@ class VoxelMap {
   void mergeNewlyConverged(InsertResult& res) {
     const int nb = settings_.merge_neighbourhood;
     for (const std::uint32_t v : newly_converged_) {
+      if (voxels_[v].state != State::kConverged) continue;  // re-opened within the same insert
       const VoxelKey key = voxels_[v].key;
       for (int dx = -1; dx <= 1; ++dx)
         for (int dy = -1; dy <= 1; ++dy)
