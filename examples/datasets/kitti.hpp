@@ -16,18 +16,27 @@
 
 namespace vmpp_examples {
 
-/// Reads a KITTI velodyne .bin scan: x y z (metres, sensor frame) of each float32 quadruple.
-inline std::vector<Eigen::Vector3f> readKittiBin(const std::string& path) {
+/// Reads a file of little-endian float32 records of `floats_per_record` values each (`layout` names
+/// them for the error message). Throws naming the file when it cannot be read or is truncated.
+inline std::vector<float> readFloat32Records(const std::string& path, std::size_t floats_per_record,
+                                             const std::string& layout) {
   std::ifstream in(path, std::ios::binary | std::ios::ate);
   if (!in) throw std::runtime_error(path + ": cannot open file");
   const std::streamsize bytes = in.tellg();
-  if (bytes % 16 != 0)
-    throw std::runtime_error(path + ": truncated scan (" + std::to_string(bytes) +
-                             " bytes is not a multiple of 16, the size of x y z intensity float32)");
+  const auto record = static_cast<std::streamsize>(4 * floats_per_record);
+  if (bytes % record != 0)
+    throw std::runtime_error(path + ": truncated scan (" + std::to_string(bytes) + " bytes is not a multiple of " +
+                             std::to_string(record) + ", the size of " + layout + ")");
   std::vector<float> raw(static_cast<std::size_t>(bytes / 4));
   in.seekg(0);
   in.read(reinterpret_cast<char*>(raw.data()), bytes);
   if (in.gcount() != bytes) throw std::runtime_error(path + ": read failed");
+  return raw;
+}
+
+/// Reads a KITTI velodyne .bin scan: x y z (metres, sensor frame) of each float32 quadruple.
+inline std::vector<Eigen::Vector3f> readKittiBin(const std::string& path) {
+  const std::vector<float> raw = readFloat32Records(path, 4, "x y z intensity float32");
   std::vector<Eigen::Vector3f> pts;
   pts.reserve(raw.size() / 4);
   for (std::size_t i = 0; i + 3 < raw.size(); i += 4) pts.emplace_back(raw[i], raw[i + 1], raw[i + 2]);

@@ -38,6 +38,25 @@ struct AlignResult {
   double relative_min_information = 0.0;
 };
 
+/// Gauss–Newton normal equations H = Σ wᵢJᵢᵀJᵢ, g = Σ wᵢJᵢᵀhᵢ over the residuals' pose Jacobians, with
+/// wᵢ = ψ(zᵢ)/σᵢ² and Huber weight ψ(z) = min(1, k/z) on z = |h|/√(σ² + J Σ_pose Jᵀ): h normalised by
+/// its predicted spread with the pose uncertainty included (the same variance the gate uses), so that
+/// while the pose is uncertain a correct match far off is not down-weighted; as cov_pose shrinks this
+/// becomes the plain kernel on h/σ_h.
+inline void huberNormalEquations(const std::vector<vmpp::PointToPlaneResidual<double>>& residuals,
+                                 const Eigen::Matrix<double, 6, 6>& cov_pose, double huber_k,
+                                 Eigen::Matrix<double, 6, 6>& H, Eigen::Matrix<double, 6, 1>& g) {
+  H.setZero();
+  g.setZero();
+  for (const auto& r : residuals) {
+    const double spread2 = r.variance + (r.J_pose * cov_pose * r.J_pose.transpose())(0, 0);
+    const double z = std::abs(r.h) / std::sqrt(spread2);
+    const double w = (z <= huber_k ? 1.0 : huber_k / z) / r.variance;
+    H.noalias() += w * r.J_pose.transpose() * r.J_pose;
+    g.noalias() += w * r.J_pose.transpose() * r.h;
+  }
+}
+
 /// Aligns `cloud_body` to the map from the initial guess T_world_body.
 template <typename Cloud>
 AlignResult alignToMap(const vmpp::PointToPlaneMatcher<double>& matcher, const Cloud& cloud_body,
@@ -55,18 +74,9 @@ AlignResult alignToMap(const vmpp::PointToPlaneMatcher<double>& matcher, const C
     matcher.matchAll(cloud_body, res.T_world_body, noise, residuals, &cov_gate);
     res.residuals = residuals.size();
     if (residuals.size() < 6) return res;
-    Eigen::Matrix<double, 6, 6> H = Eigen::Matrix<double, 6, 6>::Zero();
-    Eigen::Matrix<double, 6, 1> g = Eigen::Matrix<double, 6, 1>::Zero();
-    for (const auto& r : residuals) {
-      // Huber on h normalised by the predicted spread, pose uncertainty included (the same variance
-      // the gate uses): while the pose is uncertain a correct match far off is not down-weighted;
-      // as cov_gate shrinks this becomes the plain kernel on h/σ_h.
-      const double spread2 = r.variance + (r.J_pose * cov_gate * r.J_pose.transpose())(0, 0);
-      const double z = std::abs(r.h) / std::sqrt(spread2);
-      const double w = (z <= s.huber_k ? 1.0 : s.huber_k / z) / r.variance;
-      H.noalias() += w * r.J_pose.transpose() * r.J_pose;
-      g.noalias() += w * r.J_pose.transpose() * r.h;
-    }
+    Eigen::Matrix<double, 6, 6> H;
+    Eigen::Matrix<double, 6, 1> g;
+    huberNormalEquations(residuals, cov_gate, s.huber_k, H, g);
     const Eigen::SelfAdjointEigenSolver<Eigen::Matrix<double, 6, 6>> es(H, Eigen::EigenvaluesOnly);
     res.relative_min_information = es.eigenvalues()(0) / es.eigenvalues()(5);
     const Eigen::LDLT<Eigen::Matrix<double, 6, 6>> ldlt(H);

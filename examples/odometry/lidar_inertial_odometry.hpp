@@ -17,6 +17,7 @@
 #include <vmpp/residual/point_to_plane.hpp>
 
 #include "odometry/deskew.hpp"
+#include "odometry/gauss_newton_aligner.hpp"
 #include "odometry/ieskf.hpp"
 #include "odometry/voxel_grid.hpp"
 
@@ -127,12 +128,8 @@ class LidarInertialOdometry {
       if (t < states_[j].t) j = 0;
       while (j + 1 < states_.size() && states_[j + 1].t <= t) ++j;
       const Sample& st = states_[j];
-      const double tau = t - st.t;
-      const Eigen::Vector3d w = st.gyro - st.x.bg, acc_w = st.x.R * (st.acc - st.x.ba) + st.x.g;
-      Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
-      T.linear() = st.x.R * vmpp::so3Exp<double>(w * tau);
-      T.translation() = st.x.p + st.x.v * tau + 0.5 * acc_w * tau * tau;
-      return T * s_.T_body_lidar;  // the LiDAR's pose: points are in the LiDAR frame
+      // The LiDAR's pose (points are in the LiDAR frame): the state propagated to t.
+      return propagateNominal(st.x, st.gyro, st.acc, t - st.t).pose() * s_.T_body_lidar;
     };
     deskewed_ = deskew(points_lidar, dt_s, t_start, pose_at, x_.pose());
     const auto scan = downsampleBody(deskewed_);
@@ -149,15 +146,9 @@ class LidarInertialOdometry {
       const Eigen::Matrix<double, 6, 6> cov_gate = A.ldlt().solve(I18).topLeftCorner<6, 6>();
       matcher_->matchAll(scan, xk.pose(), noise_, res, &cov_gate);
       out.residuals = res.size();
-      Eigen::Matrix<double, 6, 6> HtWH = Eigen::Matrix<double, 6, 6>::Zero();
-      Eigen::Matrix<double, 6, 1> HtWz = Eigen::Matrix<double, 6, 1>::Zero();
-      for (const auto& r : res) {
-        const double spread2 = r.variance + (r.J_pose * cov_gate * r.J_pose.transpose())(0, 0);
-        const double z = std::abs(r.h) / std::sqrt(spread2);
-        const double w = (z <= s_.huber_k ? 1.0 : s_.huber_k / z) / r.variance;
-        HtWH.noalias() += w * r.J_pose.transpose() * r.J_pose;
-        HtWz.noalias() += w * r.J_pose.transpose() * r.h;
-      }
+      Eigen::Matrix<double, 6, 6> HtWH;
+      Eigen::Matrix<double, 6, 1> HtWz;
+      huberNormalEquations(res, cov_gate, s_.huber_k, HtWH, HtWz);
       A = P_inv;
       A.topLeftCorner<6, 6>() += HtWH;
       Vector18d b = P_inv * xk.minus(prior);

@@ -26,19 +26,14 @@
 #include <vmpp/vmpp.hpp>
 
 #include "datasets/trajectory.hpp"
+#include "odometry/app_support.hpp"
 #include "odometry/lidar_inertial_odometry.hpp"
 #include "sim/sequence_io.hpp"
 #include "sim/simulator.hpp"
 
-namespace {
-using Clock = std::chrono::steady_clock;
-double msSince(Clock::time_point t0) { return std::chrono::duration<double, std::milli>(Clock::now() - t0).count(); }
-double percentile(std::vector<double> v, double q) {
-  if (v.empty()) return 0.0;
-  std::sort(v.begin(), v.end());
-  return v[std::min(v.size() - 1, static_cast<std::size_t>(q * double(v.size() - 1) + 0.5))];
-}
-}  // namespace
+using vmpp_examples::Clock;
+using vmpp_examples::msSince;
+using vmpp_examples::percentile;
 
 int main(int argc, char** argv) {
   CLI::App app{"vmpp_lio: LiDAR-inertial odometry (IESKF) on the vmpp mergeable voxel map"};

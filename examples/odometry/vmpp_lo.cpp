@@ -23,21 +23,13 @@
 
 #include "datasets/kitti.hpp"
 #include "datasets/trajectory.hpp"
+#include "odometry/app_support.hpp"
 #include "odometry/lidar_odometry.hpp"
 #include "odometry/voxel_grid.hpp"
 
-namespace {
-
-using Clock = std::chrono::steady_clock;
-double msSince(Clock::time_point t0) { return std::chrono::duration<double, std::milli>(Clock::now() - t0).count(); }
-
-double percentile(std::vector<double> v, double q) {
-  if (v.empty()) return 0.0;
-  std::sort(v.begin(), v.end());
-  return v[std::min(v.size() - 1, static_cast<std::size_t>(q * double(v.size() - 1) + 0.5))];
-}
-
-}  // namespace
+using vmpp_examples::Clock;
+using vmpp_examples::msSince;
+using vmpp_examples::percentile;
 
 int main(int argc, char** argv) {
   CLI::App app{"vmpp_lo: LiDAR-only odometry on the vmpp mergeable voxel map"};

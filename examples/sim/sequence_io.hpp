@@ -22,6 +22,7 @@
 
 #include <Eigen/Geometry>
 
+#include "datasets/kitti.hpp"
 #include "sim/simulator.hpp"
 
 namespace vmpp_sim {
@@ -61,15 +62,7 @@ inline SimulatedScan Sequence::scan(std::size_t i) const {
   SimulatedScan out;
   out.t_start = t_start.at(i);
   out.t_end = t_end.at(i);
-  const std::string& path = scan_files.at(i);
-  std::ifstream in(path, std::ios::binary | std::ios::ate);
-  if (!in) throw std::runtime_error(path + ": cannot open file");
-  const std::streamsize bytes = in.tellg();
-  if (bytes % 16 != 0) throw std::runtime_error(path + ": truncated scan (" + std::to_string(bytes) + " bytes, not x y z dt float32)");
-  std::vector<float> raw(static_cast<std::size_t>(bytes / 4));
-  in.seekg(0);
-  in.read(reinterpret_cast<char*>(raw.data()), bytes);
-  if (in.gcount() != bytes) throw std::runtime_error(path + ": read failed");
+  const std::vector<float> raw = vmpp_examples::readFloat32Records(scan_files.at(i), 4, "x y z dt float32");
   for (std::size_t k = 0; k + 3 < raw.size(); k += 4) {
     out.points_lidar.emplace_back(raw[k], raw[k + 1], raw[k + 2]);
     out.dt_s.push_back(raw[k + 3]);
