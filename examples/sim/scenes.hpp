@@ -3,14 +3,17 @@
 //             few pillars and doorframes: nearly degenerate along each corridor's axis.
 //   street:   a 300 m loop (100 m × 50 m block) between buildings of 6–20 m, with poles.
 //   forest:   a 30 m × 30 m loop among 300 trunks on undulating ground (±0.5 m).
-//   dynamic:  the corridor driven twice; during the first lap an elevator-like door slides across a
-//             6 m opening whose room had been mapped, so the second lap meets a surface 2 m in front
-//             of converged voxels (VoxelMap++'s failure case).
+//   dynamic:  the corridor driven twice; during the first lap, shutter-like panels close between the
+//             pillars along every wall, 0.2 m in front of it, so the second lap meets new surfaces
+//             inside converged voxels (VoxelMap++'s failure case: a door closing over converged voxels).
 #pragma once
 
+#include <algorithm>
 #include <random>
 #include <stdexcept>
 #include <string>
+#include <utility>
+#include <vector>
 
 #include "sim/ground_truth_trajectory.hpp"
 #include "sim/scene.hpp"
@@ -29,27 +32,18 @@ inline Box box(double x0, double y0, double z0, double x1, double y1, double z1)
   b.hi = Eigen::Vector3d(std::max(x0, x1), std::max(y0, y1), std::max(z0, z1));
   return b;
 }
-inline void corridorLoop(Scene& sc, double X, double Y, double half_width, double height, bool side_room) {
+inline void corridorLoop(Scene& sc, double X, double Y, double half_width, double height) {
   const double w = half_width, t = 0.2;
   // Inner block and outer walls.
   sc.boxes.push_back(box(w, w, 0, X - w, Y - w, height));
-  if (side_room) {
-    // Outer wall along y = -w with a 6 m opening at x ∈ [12, 18] into a 2 m deep room.
-    sc.boxes.push_back(box(-w - t, -w - t, 0, 12, -w, height));
-    sc.boxes.push_back(box(18, -w - t, 0, X + w + t, -w, height));
-    sc.boxes.push_back(box(12, -w - 2 - t, 0, 18, -w - 2, height));      // room back wall
-    sc.boxes.push_back(box(12 - t, -w - 2, 0, 12, -w, height));          // room side walls
-    sc.boxes.push_back(box(18, -w - 2, 0, 18 + t, -w, height));
-  } else {
-    sc.boxes.push_back(box(-w - t, -w - t, 0, X + w + t, -w, height));
-  }
+  sc.boxes.push_back(box(-w - t, -w - t, 0, X + w + t, -w, height));
   sc.boxes.push_back(box(-w - t, Y + w, 0, X + w + t, Y + w + t, height));
   sc.boxes.push_back(box(-w - t, -w - t, 0, -w, Y + w + t, height));
   sc.boxes.push_back(box(X + w, -w - t, 0, X + w + t, Y + w + t, height));
   // Pillars / doorframes, sparse: a few per corridor, alternating sides.
   const double p = 0.25;
   for (double x = 5; x < X - 3; x += 7.5) {
-    if (!side_room || x < 11 || x > 19) sc.boxes.push_back(box(x, -w, 0, x + p, -w + p, height));
+    sc.boxes.push_back(box(x, -w, 0, x + p, -w + p, height));
     sc.boxes.push_back(box(x + 3, Y + w - p, 0, x + 3 + p, Y + w, height));
   }
   for (double y = 4; y < Y - 3; y += 6) {
@@ -63,6 +57,50 @@ inline void corridorLoop(Scene& sc, double X, double Y, double half_width, doubl
   sc.has_ceiling = true;
   sc.ceiling_z = height;
 }
+/// The dynamic scene's change, like shutters coming down in an arcade: full-height panels, parked
+/// inside the corridor walls, slide out within 0.1 s at 30 s (the sensor is then in the third
+/// corridor of the first lap) and stand with their face 0.2 m in front of the wall — inside the
+/// wall's converged 0.5 m voxels (the walls lie on voxel boundaries), far outside any plane's gate.
+/// They stop 0.15 m short of the pillars, the corners and the cabinets, which stay as they were.
+inline void slidingPartitions(Scene& sc, double X, double Y, double w, double height) {
+  const double park = 0.05, face = 0.2, thick = 0.05, gap = 0.15, pillar = 0.25;
+  // Panels along the wall at coordinate `wall` (x or y) of the given axis, over [a, b] less the
+  // obstacles' spans, facing `dir` (+1: the corridor is on the wall's + side).
+  const auto panels = [&](bool along_x, double wall, double dir, double a, double b,
+                          std::vector<std::pair<double, double>> obstacles) {
+    std::sort(obstacles.begin(), obstacles.end());
+    obstacles.emplace_back(b + gap, b + gap);
+    double from = a + gap;
+    for (const auto& [lo, hi] : obstacles) {
+      const double to = lo - gap;
+      if (to - from > 0.5) {
+        const double in = wall - dir * park, out = in - dir * thick;
+        Box p = along_x ? box(from, in, 0, to, out, height) : box(in, from, 0, out, to, height);
+        const double travel = dir * (face + park);
+        p.travel = along_x ? Eigen::Vector3d(0, travel, 0) : Eigen::Vector3d(travel, 0, 0);
+        p.move_start_s = 30.0;
+        p.move_duration_s = 0.1;
+        sc.boxes.push_back(p);
+      }
+      from = std::max(from, hi + gap);
+    }
+  };
+  const auto pillars = [&](std::initializer_list<double> starts) {
+    std::vector<std::pair<double, double>> v;
+    for (const double s0 : starts) v.emplace_back(s0, s0 + pillar);
+    return v;
+  };
+  // The walls' spans and obstacles follow corridorLoop: pillars on the outer walls, cabinets on
+  // the inner ones; the outer walls' ends meet the perpendicular walls' panels at face + gap.
+  panels(true, -w, +1, -w + face, X + w - face, pillars({5, 12.5, 20}));
+  panels(true, +w, -1, w, X - w, {{22, 23.5}});
+  panels(false, X - w, +1, w, Y - w, {{9, 10}});
+  panels(false, X + w, -1, -w + face, Y + w - face, pillars({6, 12}));
+  panels(true, Y - w, +1, w, X - w, {{8, 9.2}});
+  panels(true, Y + w, -1, -w + face, X + w - face, pillars({8, 15.5, 23}));
+  panels(false, w, -1, w, Y - w, {});
+  panels(false, -w, +1, -w + face, Y + w - face, pillars({4, 10}));
+}
 }  // namespace detail
 
 /// The scene and path called `name` (corridor, street, forest, dynamic); throws for another name.
@@ -71,20 +109,14 @@ inline SceneSpec makeScene(const std::string& name, unsigned seed = 1) {
   std::mt19937 rng(seed);
   if (name == "corridor" || name == "dynamic") {
     const double X = 30, Y = 16;
-    detail::corridorLoop(s.scene, X, Y, 1.5, 3.0, name == "dynamic");
+    detail::corridorLoop(s.scene, X, Y, 1.5, 3.0);
     s.path.waypoints = {{0, 0}, {X, 0}, {X, Y}, {0, Y}};
     s.path.corner_radius_m = 1.0;
     s.path.speed_mps = 1.5;
     s.path.height_m = 1.2;
     if (name == "dynamic") {
       s.path.laps = 2.0;
-      // The door: a panel in the opening's plane, parked inside the wall to the right, that slides
-      // over the opening between 30 s and 36 s (the sensor passes the opening at ~10 s and ~70 s).
-      Box door = detail::box(18.0, -1.5 - 0.15, 0, 24.0, -1.5 - 0.05, 3.0);
-      door.travel = Eigen::Vector3d(-6.0, 0, 0);
-      door.move_start_s = 30.0;
-      door.move_duration_s = 6.0;
-      s.scene.boxes.push_back(door);
+      detail::slidingPartitions(s.scene, X, Y, 1.5, 3.0);
     }
   } else if (name == "street") {
     const double X = 100, Y = 50;

@@ -1,6 +1,6 @@
 // vmpp_lio on the simulated scenes (issue 5): corridor and street with both LiDARs must end within
 // 0.5% of the route length with merging on, and merging on must be at least as good as off; forest
-// must complete without divergence; dynamic is measured and reported.
+// must complete without divergence; dynamic is run with change detection on and off.
 //
 // Measured (seed 1, 2-core EPYC VM, Release), end drift % with merging on / off:
 //   corridor spinning 0.0026 / 0.0053, corridor rosette 0.0151 / 0.0139,
@@ -64,8 +64,31 @@ TEST_CASE("vmpp_lio: forest completes without divergence", "[sim][lio][forest]")
   CHECK(num(s, "ate_rmse_m") < 0.5);  // divergence is metres; measured in the README
 }
 
-TEST_CASE("vmpp_lio: dynamic scene is measured (reported, not asserted)", "[sim][lio][dynamic]") {
-  const std::string s = runLio("--scene dynamic", "dynamic");
-  WARN("dynamic: " << s);
-  CHECK(num(s, "scans") > 1000);
+// The dynamic scene (issue 6): shutter-like panels close 0.2 m in front of every wall half way
+// round the first lap, inside converged voxels. Measured, seeds 1–3 (2-core EPYC VM, Release):
+//   change detection off: ATE 0.140–0.141 m, end drift 0.161–0.162 %;
+//   change detection 20:  ATE 0.023–0.025 m, end drift 0.045–0.049 % (1150–1170 voxels re-opened);
+//   static corridor (one lap): ATE 0.017 m, end drift 0.0026 %.
+// Asserted with margin from those: with change detection the ATE stays within 2x the static
+// corridor's, and without it the run is far worse (ATE ≥ 3x, end drift ≥ 2x). The end drift with
+// change detection is not within 2x the static corridor's: on the closed loop the static run ends
+// on the map it started, while every wall the dynamic run returns to was re-mapped; reported only.
+TEST_CASE("vmpp_lio: dynamic scene, change detection on and off", "[sim][lio][dynamic]") {
+  const std::string on = runLio("--scene dynamic --change-detection 20", "dynamic_cd_on");
+  const std::string off = runLio("--scene dynamic", "dynamic_cd_off");
+  const std::string fixed = runLio("--scene corridor", "dynamic_static_corridor");
+  INFO("change detection on:  " << on);
+  INFO("change detection off: " << off);
+  INFO("static corridor:      " << fixed);
+  const double ate_on = num(on, "ate_rmse_m"), ate_off = num(off, "ate_rmse_m"), ate_static = num(fixed, "ate_rmse_m");
+  const double d_on = num(on, "end_drift_pct"), d_off = num(off, "end_drift_pct"), d_static = num(fixed, "end_drift_pct");
+  WARN("dynamic: ATE " << ate_on << " m with change detection, " << ate_off << " m without, static corridor "
+                       << ate_static << " m; end drift " << d_on << " / " << d_off << " / " << d_static << " %");
+  CHECK(num(on, "scans") > 1000);
+  CHECK(num(on, "reopened_voxels") > 500);
+  CHECK(num(off, "reopened_voxels") == 0);
+  CHECK(ate_on <= 2.0 * ate_static);
+  CHECK(ate_off >= 3.0 * ate_on);
+  CHECK(d_off >= 2.0 * d_on);
+  CHECK(d_on < 0.5);
 }
