@@ -160,6 +160,25 @@ void BM_ConvergeAndMerge(benchmark::State& state) {
       benchmark::Counter(double(converged), benchmark::Counter::kIsRate | benchmark::Counter::kInvert);
 }
 
+/// Build a map from scratch out of n scene points (every voxel collects, fits and converges), with
+/// the face margin off (arg 1 = 0) or at its default 3σ (= 3): the ratio is the margin's cost.
+void BM_BuildFaceMargin(benchmark::State& state) {
+  const auto n = std::size_t(state.range(0));
+  const double side = sideFor(n);
+  const Cloud scene = trajectoryOrder(makeScene(n, side, 1), side);
+  std::size_t shared = 0;
+  for (auto _ : state) {
+    vmpp::VoxelMapSettings<double> s;
+    s.face_margin_sigma = double(state.range(1));
+    vmpp::VoxelMapd map(s);
+    const auto res = map.insert(scene.p, scene.cov);
+    shared = res.margin_shared;
+    benchmark::DoNotOptimize(res);
+  }
+  state.SetItemsProcessed(state.iterations() * std::int64_t(n));
+  state.counters["shared_per_point"] = double(shared) / double(n);
+}
+
 }  // namespace
 
 BENCHMARK(BM_InsertSteadyState)
@@ -171,5 +190,7 @@ BENCHMARK(BM_ConvergeAndMerge)
     ->ArgsProduct({{10000, 100000, 1000000, 10000000}, {0, 1}})
     ->Iterations(2)
     ->Unit(benchmark::kMillisecond);
+
+BENCHMARK(BM_BuildFaceMargin)->ArgsProduct({{100000, 1000000}, {0, 3}})->Unit(benchmark::kMillisecond);
 
 BENCHMARK_MAIN();

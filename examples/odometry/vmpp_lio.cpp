@@ -51,7 +51,7 @@ int main(int argc, char** argv) {
   app.add_option("--kitti", kitti_dir, "read a sequence written by vmpp_sim instead of simulating");
   app.add_option("--out", out_path, "estimated trajectory (TUM)");
   app.add_option("--ground-truth-out", gt_path, "ground truth at the scan ends (TUM)");
-  app.add_option("--map-out", map_csv, "converged voxels: centre, father id and the father's normal z (CSV)");
+  app.add_option("--map-out", map_csv, "converged voxels: centre, father id, the father's normal and the centre's distance from it (CSV)");
   app.add_option("--summary", summary_path, "also write the JSON summary to this file");
   app.add_option("--plot", plot_path, "PNG: trajectory against ground truth and a top view of the fathers");
   app.add_flag("--no-plot", no_plot, "do not make the PNG");
@@ -118,13 +118,17 @@ int main(int argc, char** argv) {
     if (!gt.empty() && !gt_path.empty()) vmpp_examples::writeTum(gt_path, times, gt);
     if (!map_csv.empty()) {
       std::ofstream mf(map_csv);
-      mf << "x,y,z,father,normal_z\n";
+      // Each converged voxel: its centre, its father and the father's plane (unit normal, and the
+      // signed distance of the voxel centre from it), in the map frame.
+      mf << "x,y,z,father,normal_z,normal_x,normal_y,centre_distance_m\n";
       const double vs = odom.map().settings().voxel_size_m;
       odom.map().forEachConvergedVoxel([&](std::uint32_t, const vmpp::VoxelKey& k, std::uint32_t father) {
         const Eigen::Vector3d c = k.centre<double>(vs);
         const auto m = odom.map().lookup(k);
-        const double nz = m && m->plane ? m->plane->normal().z() : 0.0;
-        mf << c.x() << ',' << c.y() << ',' << c.z() << ',' << father << ',' << nz << '\n';
+        if (!m || !m->plane) return;
+        const Eigen::Vector3d nrm = m->plane->normal();
+        mf << c.x() << ',' << c.y() << ',' << c.z() << ',' << father << ',' << nrm.z() << ',' << nrm.x() << ',' << nrm.y()
+           << ',' << m->plane->signedDistance(c) << '\n';
       });
       if (!mf) throw std::runtime_error(map_csv + ": cannot write");
     }

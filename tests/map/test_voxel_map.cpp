@@ -300,6 +300,116 @@ TEST_CASE("voxel life cycle: collect, fit, converge, freeze; non-planar voxels h
   CHECK(st.points_held == 50);  // froze at 50 (later points ignored); the non-planar voxel released its own
 }
 
+namespace {
+/// Voxel planes of a noisy floor lying exactly on the voxel face z = 0, with and without the face
+/// margin: the mean signed offset (in σ) of the planes of the voxels above (z key 0) and below
+/// (key −1) the face, and the NEES of those offsets against the planes' own variances.
+struct FaceFloor {
+  double mean_above_sigma = 0, mean_below_sigma = 0, nees = 0;
+  int above = 0, below = 0;
+};
+template <typename Scalar>
+FaceFloor floorOnFace(Scalar margin_sigma, std::uint64_t seed) {
+  using V3 = Eigen::Matrix<Scalar, 3, 1>;
+  using M3 = Eigen::Matrix<Scalar, 3, 3>;
+  const double sigma = 0.02;
+  auto rng = vmpp_test::makeRng(seed);
+  std::uniform_real_distribution<double> u(0.0, 4.0);
+  vmpp::VoxelMapSettings<Scalar> s;
+  s.merging = false;  // look at each voxel's own plane
+  s.face_margin_sigma = margin_sigma;
+  vmpp::VoxelMap<Scalar> map(s);
+  std::vector<V3> pts;
+  std::vector<M3> covs;
+  for (int i = 0; i < 40000; ++i) {
+    pts.emplace_back(V3(Scalar(u(rng)), Scalar(u(rng)), Scalar(sigma * vmpp_test::gauss(rng))));
+    covs.push_back(M3::Identity() * Scalar(sigma * sigma));
+    if (pts.size() == 1000) {
+      map.insert(pts, covs);
+      pts.clear();
+      covs.clear();
+    }
+  }
+  FaceFloor out;
+  map.forEachConvergedVoxel([&](std::uint32_t, const vmpp::VoxelKey& key, std::uint32_t) {
+    if (key.z != 0 && key.z != -1) return;
+    const auto m = map.lookup(key);
+    REQUIRE(m);
+    REQUIRE(m->plane);
+    const V3 c = key.centre<Scalar>(s.voxel_size_m);
+    const V3 q(c.x(), c.y(), Scalar(0));  // on the true floor, below/above the voxel centre
+    const double h = double(m->plane->signedDistance(q)) * (m->plane->normal().z() > 0 ? 1.0 : -1.0);
+    // h > 0: the plane lies below the true floor at q.
+    const double z_plane = -h;
+    out.nees += z_plane * z_plane / double(m->plane->signedDistanceVariance(q));
+    (key.z == 0 ? out.mean_above_sigma : out.mean_below_sigma) += z_plane / sigma;
+    ++(key.z == 0 ? out.above : out.below);
+  });
+  if (out.above) out.mean_above_sigma /= out.above;
+  if (out.below) out.mean_below_sigma /= out.below;
+  if (out.above + out.below) out.nees /= (out.above + out.below);
+  return out;
+}
+}  // namespace
+
+TEMPLATE_TEST_CASE("the face margin removes the bias of a surface lying on a voxel face", "[voxel_map][face_margin]",
+                   float, double) {
+  const FaceFloor off = floorOnFace<TestType>(TestType(0), 81);
+  const FaceFloor on = floorOnFace<TestType>(TestType(3), 81);
+  INFO("margin 0: " << off.above << " voxels above, mean offset " << off.mean_above_sigma << " σ; " << off.below
+                    << " below, " << off.mean_below_sigma << " σ; NEES " << off.nees);
+  INFO("margin 3σ: " << on.above << " voxels above, mean offset " << on.mean_above_sigma << " σ; " << on.below
+                     << " below, " << on.mean_below_sigma << " σ; NEES " << on.nees);
+  REQUIRE(off.above >= 60);  // 64 voxels on each side of the face
+  REQUIRE(off.below >= 60);
+  REQUIRE(on.above >= 60);
+  REQUIRE(on.below >= 60);
+  // Without the margin each side sees a half-normal: the mean of |z| is σ·√(2/π) ≈ 0.80σ, and the
+  // fit is pulled into its own voxel by about that (a cut that no plane covariance explains).
+  CHECK(off.mean_above_sigma > 0.6);
+  CHECK(off.mean_below_sigma < -0.6);
+  CHECK(off.nees > 20);
+  // With it, what is left is the few points each voxel takes before it has a plane to share by
+  // (measured 0.055σ in float and double), against 0.80σ.
+  CHECK(std::abs(on.mean_above_sigma) < 0.1);
+  CHECK(std::abs(on.mean_below_sigma) < 0.1);
+  const int n = on.above + on.below;
+  const auto band = vmpp_test::chi2MeanBand95(1, n);
+  CHECK(band.contains(on.nees));  // measured 1.11: the shared points leave the planes' variances honest
+}
+
+TEST_CASE("the face margin never creates a voxel and skips faces across the surface", "[voxel_map][face_margin]") {
+  VoxelMapd map;
+  const Eigen::Matrix3d cov = 4e-4 * Eigen::Matrix3d::Identity();
+  // A point 1 cm from the face z = 0 with no voxel below: nothing is created there.
+  auto res = map.insert({Eigen::Vector3d(0.25, 0.25, 0.01)}, {cov});
+  CHECK(res.margin_shared == 0);
+  CHECK(map.stats().voxels == 1);
+  // A floor (z = 0.25) in voxel (0, 0, 0) and its neighbour across x = 0.5: points near that face
+  // are not shared, since the face is perpendicular to the floor.
+  std::vector<Eigen::Vector3d> pts;
+  std::vector<Eigen::Matrix3d> covs;
+  auto rng = vmpp_test::makeRng(82);
+  std::uniform_real_distribution<double> ux(0.0, 1.0), uy(0.0, 0.5);
+  for (int i = 0; i < 80; ++i) {
+    pts.emplace_back(ux(rng), uy(rng), 0.25 + 0.002 * vmpp_test::gauss(rng));
+    covs.push_back(4e-6 * Eigen::Matrix3d::Identity());
+  }
+  res = map.insert(pts, covs);
+  CHECK(res.margin_shared == 0);
+  CHECK(map.stats().voxels == 2);
+  // The same floor moved onto the face z = 0.5 shares across that face, once both voxels exist.
+  pts.clear();
+  covs.clear();
+  for (int i = 0; i < 40; ++i) {
+    pts.emplace_back(0.25 + 0.2 * vmpp_test::gauss(rng) * 0.5, 0.25, 0.5 + 0.02 * vmpp_test::gauss(rng));
+    covs.push_back(4e-4 * Eigen::Matrix3d::Identity());
+  }
+  res = map.insert(pts, covs);
+  CHECK(res.margin_shared > 0);
+  CHECK(map.checkInvariants().empty());
+}
+
 TEST_CASE("voxel map settings are validated and bad points are counted, not stored", "[voxel_map][bad_input]") {
   vmpp::VoxelMapSettings<double> s;
   s.voxel_size_m = 0;
@@ -318,6 +428,11 @@ TEST_CASE("voxel map settings are validated and bad points are counted, not stor
   s = {};
   s.fit.min_points = 1;
   CHECK_THROWS_WITH(VoxelMapd(s), Catch::Contains("min_points"));
+  s = {};
+  s.face_margin_sigma = -1;
+  CHECK_THROWS_WITH(VoxelMapd(s), Catch::Contains("face_margin_sigma"));
+  s.face_margin_sigma = std::nan("");
+  CHECK_THROWS_WITH(VoxelMapd(s), Catch::Contains("face_margin_sigma"));
 
   VoxelMapd map;
   const Eigen::Matrix3d cov = 1e-4 * Eigen::Matrix3d::Identity();

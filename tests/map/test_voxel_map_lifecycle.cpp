@@ -70,7 +70,8 @@ TEMPLATE_TEST_CASE("save/load round trip gives identical query and match results
   using S = TestType;
   auto rng = vmpp_test::makeRng(101);
   vmpp::VoxelMapSettings<S> st;
-  st.fusion = vmpp::FusionMode::kInformation;  // a non-default setting must survive too
+  st.fusion = vmpp::FusionMode::kInformation;  // non-default settings must survive too
+  st.face_margin_sigma = S(2.5);
   vmpp::VoxelMap<S> map(st);
   insertCloud(map, roomScene<S>(rng, {3, -2, 1}, 30000));
   REQUIRE(map.stats().fathers > 0);
@@ -80,6 +81,7 @@ TEMPLATE_TEST_CASE("save/load round trip gives identical query and match results
   const auto copy = loaded<S>(bytes);
   CHECK(copy.checkInvariants().empty());
   CHECK(copy.settings().fusion == vmpp::FusionMode::kInformation);
+  CHECK(copy.settings().face_margin_sigma == S(2.5));
   const auto a = map.stats(), b = copy.stats();
   CHECK(a.voxels == b.voxels);
   CHECK(a.fathers == b.fathers);

@@ -101,6 +101,17 @@ struct VoxelMapSettings {
   /// without the detached voxel).
   std::uint32_t change_hits = 0;
   Scalar change_gate_sigma = Scalar(4);
+  /// Face margin, in standard deviations of the point along each axis (0: off). A point closer
+  /// than this to a face of its voxel is also added to the neighbour across that face, if that
+  /// neighbour exists, is still collecting, and the surface there (its plane, or the point's own
+  /// voxel's while it has none) is within 30° of parallel to the face. Without it, a surface lying
+  /// near a voxel face is seen by each of the two voxels through a one-sided cut of its noise, and
+  /// each plane is biased towards its own voxel's inside by up to σ·√(2/π) ≈ 0.8σ (1.6 cm at 2 cm
+  /// noise; measured on simulated walls that lie on voxel faces). With 3σ each voxel sees that
+  /// surface's noise whole. The margin never creates a voxel and its points take no part in change
+  /// detection. A shared point can reach two kids of one father, so an exact-fusion father counts it
+  /// twice: its covariance is at most 2x optimistic, and only for a surface within the margin of a face.
+  Scalar face_margin_sigma = Scalar(3);
 
   void validate() const {
     auto fail = [](const char* field, const std::string& why) {
@@ -126,6 +137,8 @@ struct VoxelMapSettings {
     if (change_hits > 30000) fail("change_hits", "must be at most 30000");
     if (!std::isfinite(change_gate_sigma) || !(change_gate_sigma > Scalar(0)))
       fail("change_gate_sigma", "must be finite and > 0");
+    if (!std::isfinite(face_margin_sigma) || face_margin_sigma < Scalar(0))
+      fail("face_margin_sigma", "must be finite and >= 0");
     fit.validate();
   }
 };
@@ -145,6 +158,7 @@ struct InsertResult {
   std::size_t merge_skipped_unreliable = 0;  ///< both planes of low extent: not compared
   std::size_t evicted_voxels = 0;  ///< voxels evicted to stay within VoxelMapSettings::max_voxels
   std::size_t reopened = 0;        ///< converged voxels re-opened by change detection
+  std::size_t margin_shared = 0;   ///< extra additions to neighbours within the face margin
 };
 
 /// Counts of the map, and the bytes its containers hold.
@@ -456,6 +470,7 @@ class VoxelMap {
     w.put(st.eviction_fraction);
     w.put(st.change_hits);
     w.put(st.change_gate_sigma);
+    w.put(st.face_margin_sigma);
     w.put(stamp_);
     w.put(static_cast<std::uint64_t>(voxels_.size()));
     for (std::uint32_t v = 0; v < voxels_.size(); ++v) {
@@ -540,6 +555,7 @@ class VoxelMap {
     st.eviction_fraction = r.get<double>();
     st.change_hits = r.get<std::uint32_t>();
     st.change_gate_sigma = r.get<Scalar>();
+    st.face_margin_sigma = r.get<Scalar>();
     VoxelMap map = [&] {
       try {
         return VoxelMap(st);
@@ -634,7 +650,7 @@ class VoxelMap {
   };
 
   static constexpr char kMagic[8] = {'V', 'M', 'P', 'P', 'M', 'A', 'P', '\0'};
-  static constexpr std::uint32_t kFileVersion = 1;
+  static constexpr std::uint32_t kFileVersion = 2;  // 2: face_margin_sigma
   static constexpr std::uint32_t kByteOrderMark = 0x01020304u;
 
   template <typename M>
@@ -747,6 +763,7 @@ class VoxelMap {
       if (vx.state != State::kCollecting) {
         ++res.accepted;  // a frozen voxel ignores further points (paper §III-C-2)
         if (settings_.change_hits > 0 && vx.state == State::kConverged && observeChange(v, p, cov)) ++res.reopened;
+        if (settings_.face_margin_sigma > Scalar(0)) shareAcrossFaces(v, *key, p, cov, res);
         return;
       }
       if (!vx.payload->acc.add(p, cov)) {
@@ -756,6 +773,38 @@ class VoxelMap {
     }
     ++res.accepted;
     updateVoxel(v);
+    if (settings_.face_margin_sigma > Scalar(0)) shareAcrossFaces(v, *key, p, cov, res);
+  }
+
+  /// The face margin (VoxelMapSettings::face_margin_sigma): adds p, which landed in voxel v, to each
+  /// existing, collecting face neighbour it lies within the margin of, when the surface there is
+  /// parallel to that face: the neighbour's plane, or v's own while the neighbour has none, has its
+  /// normal within 30° of the face normal. Across other faces the margin would only mix in the
+  /// neighbouring surface of an edge or a step.
+  void shareAcrossFaces(std::uint32_t v, const VoxelKey& key, const Vector3& p, const Matrix3& cov, InsertResult& res) {
+    const Scalar vs = settings_.voxel_size_m;
+    const std::int32_t k[3] = {key.x, key.y, key.z};
+    const Plane<Scalar>* own = nullptr;
+    if (voxels_[v].state == State::kConverged) own = &voxels_[forest_.root(v)].payload->plane;
+    else if (voxels_[v].state == State::kCollecting && voxels_[v].payload->has_plane) own = &voxels_[v].payload->plane;
+    const Scalar min_cos = Scalar(0.8660254037844386);  // cos 30°
+    for (int a = 0; a < 3; ++a) {
+      const Scalar margin = std::min(settings_.face_margin_sigma * std::sqrt(std::max(cov(a, a), Scalar(0))), Scalar(0.5) * vs);
+      const Scalar lo = p(a) - static_cast<Scalar>(k[a]) * vs;  // distance to the lower face
+      std::int32_t step = 0;
+      if (lo < margin && k[a] > -kMaxVoxelKeyComponent) step = -1;
+      else if (vs - lo < margin && k[a] < kMaxVoxelKeyComponent) step = 1;
+      if (step == 0) continue;
+      const VoxelKey nk = key.offset(a == 0 ? step : 0, a == 1 ? step : 0, a == 2 ? step : 0);
+      const std::uint32_t nv = table_.find(nk);
+      if (nv == VoxelHashTable::kEmpty || voxels_[nv].state != State::kCollecting) continue;
+      Payload& pl = *voxels_[nv].payload;
+      const Plane<Scalar>* ref = pl.has_plane ? &pl.plane : own;
+      if (!ref || !(std::abs(ref->normal()(a)) >= min_cos)) continue;
+      if (!pl.acc.add(p, cov)) continue;
+      ++res.margin_shared;
+      updateVoxel(nv);
+    }
   }
 
   /// Change detection (VoxelMapSettings::change_hits): returns true when voxel v was re-opened.
