@@ -2,8 +2,8 @@
 // alignment of the source through the residual API, started from the reference transform displaced
 // by 5–20 cm and 0.5–2° in six directions.
 //
-// Measured: every perturbed start converges to the same pose, 1.25 cm and 0.30° from the reference;
-// the coarse-to-fine front end from the identity ends 1.18 cm and 0.17° from it. The translation
+// Measured: every perturbed start converges to the same pose, 1.08 cm and 0.23° from the reference;
+// the coarse-to-fine front end from the identity ends 1.30 cm and 0.16° from it. The translation
 // meets issue 4's < 2 cm; the rotation is not within its 0.1°, and neither are independent
 // registrations of this pair (nanoflann ICP 0.18–0.23°, point-to-plane ICP 0.20°, GICP 0.17–0.45°
 // depending on the grid), so the tests assert the translation and report the rotation.
