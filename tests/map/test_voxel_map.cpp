@@ -400,6 +400,55 @@ TEMPLATE_TEST_CASE("the face margin removes the bias of a surface lying on a vox
                                          << band.lo << "–" << band.hi << ")");
 }
 
+TEST_CASE("tilted floors: the face margin lowers the father's NEES", "[voxel_map][face_margin][accuracy]") {
+  // 10 m x 10 m floors of 40k points, 2 cm isotropic noise, tilted about y; the NEES (3 dof) of the
+  // largest father's (a, b, δ) against the true plane, mean over 10 floors per case. Measured (GCC
+  // 12), without / with the margin: level 3.38 / 3.38, 5° 4.07 / 5.25, 10° 10.1 / 5.42, 17°
+  // 13.2 / 6.09 (χ²₃ mean 3). A tilted plane crosses voxel faces it is not parallel to, whose
+  // crossings the margin does not share, so tilted fathers stay optimistic (known limit, README);
+  // the margin halves the excess at 10° and 17° and is asserted at 17°; at 5° it does not help.
+  const auto meanNees = [](double tilt_rad, double margin) {
+    double sum = 0;
+    for (int seed = 1; seed <= 10; ++seed) {
+      auto rng = vmpp_test::makeRng(900 + std::uint64_t(seed));
+      std::uniform_real_distribution<double> u(-5.0, 5.0);
+      const Eigen::Vector3d n(std::sin(tilt_rad), 0, std::cos(tilt_rad)), c(5, 5, 0.13);
+      const Eigen::Vector3d e1(std::cos(tilt_rad), 0, -std::sin(tilt_rad)), e2(0, 1, 0);
+      vmpp::VoxelMapSettings<double> s;
+      s.face_margin_sigma = margin;
+      VoxelMapd map(s);
+      std::vector<Eigen::Vector3d> pts;
+      std::vector<Eigen::Matrix3d> covs;
+      for (int i = 0; i < 40000; ++i) {
+        pts.push_back(c + u(rng) * e1 + u(rng) * e2 + 0.02 * vmpp_test::gaussVec(rng));
+        covs.push_back(4e-4 * Eigen::Matrix3d::Identity());
+        if (pts.size() == 1000) {
+          map.insert(pts, covs);
+          pts.clear();
+          covs.clear();
+        }
+      }
+      const auto [father, kids] = largestFather(map);
+      REQUIRE(father != nullptr);
+      REQUIRE(kids > 150);  // a father covering a good part of the floor (measured 232 at 17°)
+      const auto truth = vmpp::Planed::fromHessian(n, -n.dot(c), father->anchor(), nullptr, father->mainAxis());
+      REQUIRE(truth);
+      const Eigen::Vector3d e = father->params() - truth->params();
+      sum += e.dot(father->covariance().ldlt().solve(e));
+    }
+    return sum / 10.0;
+  };
+  for (const double deg : {0.0, 5.0, 10.0}) {
+    const double t = deg * 3.14159265358979323846 / 180.0;
+    WARN(deg << "° floors: father NEES " << meanNees(t, 0.0) << " without the face margin, " << meanNees(t, 3.0)
+              << " with it (3 expected)");
+  }
+  const double t17 = 17.0 * 3.14159265358979323846 / 180.0;
+  const double without = meanNees(t17, 0.0), with = meanNees(t17, 3.0);
+  WARN("17° floors: father NEES " << without << " without the face margin, " << with << " with it (3 expected)");
+  CHECK(with < 0.75 * without);
+}
+
 TEST_CASE("the face margin never creates a voxel and skips faces across the surface", "[voxel_map][face_margin]") {
   VoxelMapd map;
   const Eigen::Matrix3d cov = 4e-4 * Eigen::Matrix3d::Identity();
