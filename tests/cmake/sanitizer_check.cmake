@@ -1,7 +1,8 @@
 # ctest helper: configure and build the library's unit tests (core, map, residual) with
 # AddressSanitizer + UndefinedBehaviorSanitizer in BIN (from the sources in SRC; with CLANG when
 # given: it compiles these Eigen-heavy tests about twice as fast as g++), then run each; any
-# sanitizer report fails the test. The 1e7-point soak is left to the normal build (it takes minutes
+# sanitizer report fails the test. The 1e7-point soak and the [heavy] statistics (80 map builds of
+# tilted floors) are left to the normal build (they take minutes
 # under ASan); the randomised eviction sequences run here.
 set(_tests vmpp_test_core vmpp_test_map vmpp_test_residual)
 set(_compiler)
@@ -22,7 +23,7 @@ endif()
 set(ENV{ASAN_OPTIONS} "detect_leaks=1:abort_on_error=0:halt_on_error=1")
 set(ENV{UBSAN_OPTIONS} "print_stacktrace=1:halt_on_error=1")
 foreach(_t IN LISTS _tests)
-  execute_process(COMMAND ${BIN}/tests/${_t} "~[soak]" RESULT_VARIABLE rc OUTPUT_VARIABLE out ERROR_VARIABLE err
+  execute_process(COMMAND ${BIN}/tests/${_t} "~[soak]~[heavy]" RESULT_VARIABLE rc OUTPUT_VARIABLE out ERROR_VARIABLE err
                   WORKING_DIRECTORY ${BIN})
   string(REGEX MATCH "test cases:[^\n]*|All tests passed[^\n]*" _summary "${out}")
   message(STATUS "${_t} under ASan+UBSan: ${_summary}")

@@ -400,7 +400,7 @@ TEMPLATE_TEST_CASE("the face margin removes the bias of a surface lying on a vox
                                          << band.lo << "–" << band.hi << ")");
 }
 
-TEST_CASE("tilted floors: the face margin lowers the father's NEES", "[voxel_map][face_margin][accuracy]") {
+TEST_CASE("tilted floors: the face margin lowers the father's NEES", "[voxel_map][face_margin][accuracy][heavy]") {
   // 10 m x 10 m floors of 40k points, 2 cm isotropic noise, tilted about y; the NEES (3 dof) of the
   // largest father's (a, b, δ) against the true plane, mean over 10 floors per case. Measured (GCC
   // 12), without / with the margin: level 3.38 / 3.38, 5° 4.07 / 5.25, 10° 10.1 / 5.42, 17°
