@@ -473,7 +473,7 @@ TEST_CASE("the face margin never creates a voxel and skips faces across the surf
   pts.clear();
   covs.clear();
   for (int i = 0; i < 40; ++i) {
-    pts.emplace_back(0.25 + 0.2 * vmpp_test::gauss(rng) * 0.5, 0.25, 0.5 + 0.02 * vmpp_test::gauss(rng));
+    pts.emplace_back(0.25 + 0.1 * vmpp_test::gauss(rng), 0.25, 0.5 + 0.02 * vmpp_test::gauss(rng));
     covs.push_back(4e-4 * Eigen::Matrix3d::Identity());
   }
   res = map.insert(pts, covs);

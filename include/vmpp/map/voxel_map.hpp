@@ -783,28 +783,35 @@ class VoxelMap {
   /// neighbouring surface of an edge or a step.
   void shareAcrossFaces(std::uint32_t v, const VoxelKey& key, const Vector3& p, const Matrix3& cov, InsertResult& res) {
     const Scalar vs = settings_.voxel_size_m;
+    const Scalar k2 = settings_.face_margin_sigma * settings_.face_margin_sigma, cap2 = Scalar(0.25) * vs * vs;
     const std::int32_t k[3] = {key.x, key.y, key.z};
-    const Plane<Scalar>* own = nullptr;
-    if (voxels_[v].state == State::kConverged) own = &voxels_[forest_.root(v)].payload->plane;
-    else if (voxels_[v].state == State::kCollecting && voxels_[v].payload->has_plane) own = &voxels_[v].payload->plane;
     const Scalar min_cos = Scalar(0.8660254037844386);  // cos 30°
     for (int a = 0; a < 3; ++a) {
-      const Scalar margin = std::min(settings_.face_margin_sigma * std::sqrt(std::max(cov(a, a), Scalar(0))), Scalar(0.5) * vs);
-      const Scalar lo = p(a) - static_cast<Scalar>(k[a]) * vs;  // distance to the lower face
+      // Within min(margin, half a voxel) of the lower or the upper face, compared squared.
+      const Scalar margin2 = std::min(k2 * std::max(cov(a, a), Scalar(0)), cap2);
+      const Scalar lo = p(a) - static_cast<Scalar>(k[a]) * vs, hi = vs - lo;  // distances to the faces
       std::int32_t step = 0;
-      if (lo < margin && k[a] > -kMaxVoxelKeyComponent) step = -1;
-      else if (vs - lo < margin && k[a] < kMaxVoxelKeyComponent) step = 1;
+      if (lo < hi && lo * lo < margin2 && k[a] > -kMaxVoxelKeyComponent) step = -1;
+      else if (!(lo < hi) && hi * hi < margin2 && k[a] < kMaxVoxelKeyComponent) step = 1;
       if (step == 0) continue;
-      const VoxelKey nk = key.offset(a == 0 ? step : 0, a == 1 ? step : 0, a == 2 ? step : 0);
-      const std::uint32_t nv = table_.find(nk);
+      const std::uint32_t nv = table_.find(key.offset(a == 0 ? step : 0, a == 1 ? step : 0, a == 2 ? step : 0));
       if (nv == VoxelHashTable::kEmpty || voxels_[nv].state != State::kCollecting) continue;
       Payload& pl = *voxels_[nv].payload;
-      const Plane<Scalar>* ref = pl.has_plane ? &pl.plane : own;
+      const Plane<Scalar>* ref = pl.has_plane ? &pl.plane : ownPlane(v);
       if (!ref || !(std::abs(ref->normal()(a)) >= min_cos)) continue;
       if (!pl.acc.add(p, cov)) continue;
       ++res.margin_shared;
       updateVoxel(nv);
     }
+  }
+
+  /// The plane voxel v is matched against: its father's when converged, its own fit while it
+  /// collects, none otherwise.
+  const Plane<Scalar>* ownPlane(std::uint32_t v) const {
+    const Voxel& vx = voxels_[v];
+    if (vx.state == State::kConverged) return &voxels_[forest_.root(v)].payload->plane;
+    if (vx.state == State::kCollecting && vx.payload->has_plane) return &vx.payload->plane;
+    return nullptr;
   }
 
   /// Change detection (VoxelMapSettings::change_hits): returns true when voxel v was re-opened.
