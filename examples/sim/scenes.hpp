@@ -63,11 +63,17 @@ inline void corridorLoop(Scene& sc, double X, double Y, double half_width, doubl
 /// wall's converged 0.5 m voxels (the walls lie on voxel boundaries), far outside any plane's gate.
 /// They stop 0.15 m short of the pillars, the corners and the cabinets, which stay as they were.
 inline void slidingPartitions(Scene& sc, double X, double Y, double w, double height) {
-  const double park = 0.05, face = 0.2, thick = 0.05, gap = 0.15, pillar = 0.25;
-  // Panels along the wall at coordinate `wall` (x or y) of the given axis, over [a, b] less the
-  // obstacles' spans, facing `dir` (+1: the corridor is on the wall's + side).
-  const auto panels = [&](bool along_x, double wall, double dir, double a, double b,
-                          std::vector<std::pair<double, double>> obstacles) {
+  const double park = 0.05, face = 0.2, thick = 0.05, gap = 0.15;
+  // Panels along the wall at coordinate `wall` of the axis across it, over [a, b] of the axis
+  // along it, facing `dir` (+1: the corridor is on the wall's + side), leaving out the spans of
+  // the boxes standing against that wall on the corridor's side (pillars, cabinets).
+  const auto panels = [&](bool along_x, double wall, double dir, double a, double b) {
+    const int across = along_x ? 1 : 0, along = along_x ? 0 : 1;
+    std::vector<std::pair<double, double>> obstacles;
+    for (const Box& o : sc.boxes) {
+      const bool against = dir > 0 ? o.lo(across) == wall && o.hi(across) > wall : o.hi(across) == wall && o.lo(across) < wall;
+      if (against && o.travel.isZero()) obstacles.emplace_back(o.lo(along), o.hi(along));
+    }
     std::sort(obstacles.begin(), obstacles.end());
     obstacles.emplace_back(b + gap, b + gap);
     double from = a + gap;
@@ -85,21 +91,15 @@ inline void slidingPartitions(Scene& sc, double X, double Y, double w, double he
       from = std::max(from, hi + gap);
     }
   };
-  const auto pillars = [&](std::initializer_list<double> starts) {
-    std::vector<std::pair<double, double>> v;
-    for (const double s0 : starts) v.emplace_back(s0, s0 + pillar);
-    return v;
-  };
-  // The walls' spans and obstacles follow corridorLoop: pillars on the outer walls, cabinets on
-  // the inner ones; the outer walls' ends meet the perpendicular walls' panels at face + gap.
-  panels(true, -w, +1, -w + face, X + w - face, pillars({5, 12.5, 20}));
-  panels(true, +w, -1, w, X - w, {{22, 23.5}});
-  panels(false, X - w, +1, w, Y - w, {{9, 10}});
-  panels(false, X + w, -1, -w + face, Y + w - face, pillars({6, 12}));
-  panels(true, Y - w, +1, w, X - w, {{8, 9.2}});
-  panels(true, Y + w, -1, -w + face, X + w - face, pillars({8, 15.5, 23}));
-  panels(false, w, -1, w, Y - w, {});
-  panels(false, -w, +1, -w + face, Y + w - face, pillars({4, 10}));
+  // The outer walls' ends meet the perpendicular walls' panels at face + gap.
+  panels(true, -w, +1, -w + face, X + w - face);
+  panels(true, +w, -1, w, X - w);
+  panels(false, X - w, +1, w, Y - w);
+  panels(false, X + w, -1, -w + face, Y + w - face);
+  panels(true, Y - w, +1, w, X - w);
+  panels(true, Y + w, -1, -w + face, X + w - face);
+  panels(false, w, -1, w, Y - w);
+  panels(false, -w, +1, -w + face, Y + w - face);
 }
 }  // namespace detail
 
