@@ -36,7 +36,11 @@ class Plane {
   /// The plane z = 0 through the origin with zero covariance.
   Plane() = default;
   Plane(Axis main_axis, const Vector3& anchor, const Vector3& params, const Matrix3& covariance)
-      : axis_(main_axis), anchor_(anchor), params_(params), cov_(covariance) {}
+      : axis_(main_axis), anchor_(anchor), params_(params), cov_(covariance) {
+    const Vector3 n = omega();
+    inv_norm_ = Scalar(1) / n.norm();
+    unit_normal_ = n * inv_norm_;
+  }
 
   Axis mainAxis() const noexcept { return axis_; }
   const Vector3& anchor() const noexcept { return anchor_; }
@@ -58,8 +62,11 @@ class Plane {
     return n;
   }
 
-  /// Unit normal n̂ = Ω/‖Ω‖ in xyz; its main-axis component is positive.
-  Vector3 normal() const { return omega().normalized(); }
+  /// Unit normal n̂ = Ω/‖Ω‖ in xyz; its main-axis component is positive. Computed once, when the
+  /// plane is made (a plane is immutable), because every residual needs it.
+  const Vector3& normal() const noexcept { return unit_normal_; }
+  /// 1/‖Ω‖ (≤ 1, since Ω's main-axis component is 1).
+  Scalar inverseOmegaNorm() const noexcept { return inv_norm_; }
 
   /// Signed distance h(p) = (Ωᵀ(p − anchor) + δ)/‖Ω‖, metres; positive on the side n̂ points to.
   /// Optionally, from the same Ω and ‖Ω‖, the unit normal and ∂h/∂(a, b, δ) (DESIGN §6):
@@ -67,16 +74,15 @@ class Plane {
   /// (The paper and its code print x(1 − h/‖Ω‖²)/‖Ω‖, which is wrong unless h ≈ 0.)
   Scalar signedDistance(const Vector3& p_world, Eigen::Matrix<Scalar, 1, 3>* J_h_params = nullptr,
                         Vector3* unit_normal = nullptr) const {
-    const Vector3 n = omega();
-    const Scalar inv_norm = Scalar(1) / n.norm();
+    const Scalar inv_norm = inv_norm_;
     const Vector3 d = p_world - anchor_;
-    const Scalar h = (n.dot(d) + params_(2)) * inv_norm;
+    const Scalar h = unit_normal_.dot(d) + params_(2) * inv_norm;  // = (Ωᵀd + δ)/‖Ω‖
     if (J_h_params) {
       const auto idx = uvwIndices(axis_);
       *J_h_params << (d(idx[0]) - h * params_(0) * inv_norm) * inv_norm,
           (d(idx[1]) - h * params_(1) * inv_norm) * inv_norm, inv_norm;
     }
-    if (unit_normal) *unit_normal = n * inv_norm;
+    if (unit_normal) *unit_normal = unit_normal_;
     return h;
   }
 
@@ -89,8 +95,28 @@ class Plane {
 
   /// Variance of h(p_world) from the plane's covariance (m²).
   Scalar signedDistanceVariance(const Vector3& p_world) const {
-    const Eigen::Matrix<Scalar, 1, 3> J = signedDistanceJacobian(p_world);
-    return (J * cov_ * J.transpose())(0, 0);
+    Scalar variance;
+    signedDistanceAndVariance(p_world, variance);
+    return variance;
+  }
+
+  /// h(p_world) and its variance J Σ Jᵀ from the plane's covariance (J = ∂h/∂(a, b, δ), optionally
+  /// returned), in scalar arithmetic: the hot path of every residual, which a mixed scalar/packet
+  /// evaluation of the small products slows down (the stores and the wider loads do not forward).
+  Scalar signedDistanceAndVariance(const Vector3& p_world, Scalar& variance,
+                                   Eigen::Matrix<Scalar, 1, 3>* J_h_params = nullptr) const {
+    const Scalar inv_norm = inv_norm_;
+    const Vector3 d = p_world - anchor_;
+    const Scalar h = unit_normal_.dot(d) + params_(2) * inv_norm;
+    const auto idx = uvwIndices(axis_);
+    const Scalar j0 = (d(idx[0]) - h * params_(0) * inv_norm) * inv_norm;
+    const Scalar j1 = (d(idx[1]) - h * params_(1) * inv_norm) * inv_norm;
+    const Scalar j2 = inv_norm;
+    variance = j0 * j0 * cov_(0, 0) + j1 * j1 * cov_(1, 1) + j2 * j2 * cov_(2, 2) +
+               j0 * j1 * (cov_(0, 1) + cov_(1, 0)) + j0 * j2 * (cov_(0, 2) + cov_(2, 0)) +
+               j1 * j2 * (cov_(1, 2) + cov_(2, 1));
+    if (J_h_params) *J_h_params << j0, j1, j2;
+    return h;
   }
 
   /// The same plane at a new anchor: δ₂ = δ + a·Δu + b·Δv + Δw, Δ = new_anchor − anchor; linear and
@@ -203,6 +229,8 @@ class Plane {
   Vector3 anchor_ = Vector3::Zero();
   Vector3 params_ = Vector3::Zero();
   Matrix3 cov_ = Matrix3::Zero();
+  Vector3 unit_normal_ = Vector3::UnitZ();  // Ω/‖Ω‖, derived from axis_ and params_
+  Scalar inv_norm_ = Scalar(1);              // 1/‖Ω‖
 };
 
 using Planef = Plane<float>;
