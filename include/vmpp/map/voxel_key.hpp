@@ -46,14 +46,15 @@ inline constexpr std::int32_t kMaxVoxelKeyComponent = 2147483646;
 /// Empty for non-finite coordinates or keys beyond ±kMaxVoxelKeyComponent.
 template <typename Scalar>
 std::optional<VoxelKey> voxelKeyOf(const Vec3<Scalar>& p_world, Scalar voxel_size_m) {
-  VoxelKey k;
-  std::int32_t* out[3] = {&k.x, &k.y, &k.z};
-  for (int i = 0; i < 3; ++i) {
-    const double f = std::floor(static_cast<double>(p_world(i)) / static_cast<double>(voxel_size_m));
-    if (!(std::abs(f) <= static_cast<double>(kMaxVoxelKeyComponent))) return std::nullopt;  // also NaN
-    *out[i] = static_cast<std::int32_t>(f);
-  }
-  return k;
+  // Plain scalars, no array of pointers into the key: the key stays in registers (an indexed
+  // write-through forces it to memory and costs a store-forwarding stall on every query).
+  const double size = static_cast<double>(voxel_size_m);
+  const double fx = std::floor(static_cast<double>(p_world.x()) / size);
+  const double fy = std::floor(static_cast<double>(p_world.y()) / size);
+  const double fz = std::floor(static_cast<double>(p_world.z()) / size);
+  constexpr double lim = static_cast<double>(kMaxVoxelKeyComponent);
+  if (!(std::abs(fx) <= lim && std::abs(fy) <= lim && std::abs(fz) <= lim)) return std::nullopt;  // also NaN
+  return VoxelKey{static_cast<std::int32_t>(fx), static_cast<std::int32_t>(fy), static_cast<std::int32_t>(fz)};
 }
 
 /// Hasher for VoxelKey, for std::unordered_map<VoxelKey, T, VoxelKeyHash> and similar tables.
