@@ -175,3 +175,137 @@ TEST_CASE("batch and parallel matching equal per-point matching and reuse the bu
   bad.gate_sigma = 0;
   CHECK_THROWS_WITH(Matcher(map, bad), Catch::Contains("gate_sigma"));
 }
+
+namespace {
+
+/// The selection rule of PointToPlaneMatcher::match written out plainly from lookup() and
+/// evaluate(): own voxel first; if nothing passes, the nearer face neighbour on each axis; among
+/// the planes inside the two-sided gate the one of smallest z² + log σ².
+template <typename Scalar>
+std::optional<vmpp::PointToPlaneResidual<Scalar>> referenceMatch(const vmpp::VoxelMap<Scalar>& map,
+                                                                   const vmpp::Vec3<Scalar>& p_body,
+                                                                   const Eigen::Transform<Scalar, 3, Eigen::Isometry>& T,
+                                                                   const vmpp::Mat3<Scalar>& cov_body,
+                                                                   const vmpp::Mat6<Scalar>* cov_pose, Scalar gate_sigma) {
+  using M = PointToPlaneMatcher<Scalar>;
+  const vmpp::Vec3<Scalar> p_world = T * p_body;
+  const Scalar size = map.settings().voxel_size_m;
+  const auto key = vmpp::voxelKeyOf<Scalar>(p_world, size);
+  if (!key) return std::nullopt;
+  std::optional<vmpp::PointToPlaneResidual<Scalar>> best;
+  Scalar best_score = 0;
+  const auto consider = [&](const vmpp::VoxelKey& k) {
+    const auto m = map.lookup(k);
+    if (!m) return;
+    auto r = M::evaluate(*m->plane, p_body, T.linear(), p_world, cov_body);
+    Scalar var = r.variance;
+    if (!(var > 0) || !std::isfinite(var)) return;
+    if (cov_pose) var += (r.J_pose * (*cov_pose) * r.J_pose.transpose())(0, 0);
+    const Scalar z2 = r.h * r.h / var;
+    if (!(z2 < gate_sigma * gate_sigma)) return;
+    const Scalar score = z2 + std::log(var);
+    if (best && !(score < best_score)) return;
+    r.father_id = m->father_id;
+    r.converged_plane = m->converged;
+    r.plane = m->plane;
+    best = r;
+    best_score = score;
+  };
+  consider(*key);
+  if (!best) {
+    const vmpp::Vec3<Scalar> c = key->template centre<Scalar>(size);
+    consider(key->offset(p_world.x() >= c.x() ? 1 : -1, 0, 0));
+    consider(key->offset(0, p_world.y() >= c.y() ? 1 : -1, 0));
+    consider(key->offset(0, 0, p_world.z() >= c.z() ? 1 : -1));
+  }
+  return best;
+}
+
+/// A converged room corner (floor, two walls) with 2 cm noise, in Scalar.
+template <typename Scalar>
+vmpp::VoxelMap<Scalar> cornerMap(std::uint64_t seed) {
+  auto rng = vmpp_test::makeRng(seed);
+  std::vector<vmpp::Vec3<Scalar>> p;
+  for (int i = 0; i < 60000; ++i) {
+    const double a = vmpp_test::uniform(rng, 0, 4), b = vmpp_test::uniform(rng, 0, 2.5), e = 0.02 * vmpp_test::gauss(rng);
+    Eigen::Vector3d q;
+    switch (i % 3) {
+      case 0: q = {a, vmpp_test::uniform(rng, 0, 4), 0.1 + e}; break;
+      case 1: q = {0.13 + e, a, b}; break;
+      default: q = {a, 3.77 + e, b}; break;
+    }
+    p.push_back(q.cast<Scalar>());
+  }
+  vmpp::VoxelMap<Scalar> map;
+  map.insert(p, std::vector<vmpp::Mat3<Scalar>>(p.size(), Scalar(4e-4) * vmpp::Mat3<Scalar>::Identity()));
+  return map;
+}
+
+template <typename Scalar>
+void checkAgainstReference() {
+  const auto map = cornerMap<Scalar>(111);
+  REQUIRE(map.checkInvariants().empty());
+  const PointToPlaneMatcher<Scalar> matcher(map);
+  auto rng = vmpp_test::makeRng(112);
+  int matched = 0, indefinite = 0, with_pose = 0;
+  for (int i = 0; i < 4000; ++i) {
+    Eigen::Transform<Scalar, 3, Eigen::Isometry> T = Eigen::Transform<Scalar, 3, Eigen::Isometry>::Identity();
+    T.linear() = vmpp::so3Exp<double>(0.3 * vmpp_test::gaussVec(rng)).template cast<Scalar>();
+    T.translation() = (Eigen::Vector3d(2, 2, 1) + 0.5 * vmpp_test::gaussVec(rng)).template cast<Scalar>();
+    // Body points that land on or near the surfaces (and some well off them).
+    const int which = i % 3;
+    Eigen::Vector3d w(vmpp_test::uniform(rng, -0.2, 4.2), vmpp_test::uniform(rng, -0.2, 4.2), vmpp_test::uniform(rng, -0.2, 2.6));
+    const double off = (i % 7 == 0 ? 0.3 : 0.03) * vmpp_test::gauss(rng);
+    if (which == 0) w.z() = 0.1 + off;
+    if (which == 1) w.x() = 0.13 + off;
+    if (which == 2) w.y() = 3.77 + off;
+    const vmpp::Vec3<Scalar> p_body = T.inverse() * w.cast<Scalar>();
+    // Covariances: positive definite of varied size, and some indefinite ones (bad input that the
+    // early gate test must not treat differently from the full evaluation).
+    Eigen::Matrix3d C = vmpp_test::randomSpd<3>(rng, 1e-6, 4e-2);
+    if (i % 5 == 0) {
+      C(0, 0) = -C(0, 0);
+      ++indefinite;
+    }
+    const vmpp::Mat3<Scalar> cov = C.cast<Scalar>();
+    vmpp::Mat6<Scalar> cov_pose = vmpp::Mat6<Scalar>::Zero();
+    cov_pose.diagonal() << Scalar(1e-4), Scalar(1e-4), Scalar(1e-4), Scalar(4e-4), Scalar(4e-4), Scalar(4e-4);
+    const vmpp::Mat6<Scalar>* pose = i % 4 == 0 ? &cov_pose : nullptr;
+    with_pose += pose != nullptr;
+    const auto ref = referenceMatch<Scalar>(map, p_body, T, cov, pose, Scalar(3));
+    const auto got = matcher.match(p_body, T, cov, pose);
+    INFO("point " << i);
+    REQUIRE(got.has_value() == ref.has_value());
+    if (!got) continue;
+    ++matched;
+    const Scalar tol = std::is_same<Scalar, float>::value ? Scalar(2e-5) : Scalar(1e-12);
+    CHECK(got->father_id == ref->father_id);
+    CHECK(got->plane == ref->plane);
+    CHECK(got->converged_plane == ref->converged_plane);
+    CHECK(std::abs(got->h - ref->h) <= tol * (1 + std::abs(ref->h)));
+    CHECK(std::abs(got->variance - ref->variance) <= tol * std::abs(ref->variance));
+    CHECK(relativeError(got->J_pose.template cast<double>(), ref->J_pose.template cast<double>()) < 10 * tol);
+    CHECK(relativeError(got->J_plane.template cast<double>(), ref->J_plane.template cast<double>()) < 10 * tol);
+    CHECK((got->normal_world - ref->normal_world).norm() <= tol);
+    CHECK((got->p_world - ref->p_world).norm() <= tol * 10);
+    // matchInto gives the same and leaves its buffer alone when nothing matches.
+    vmpp::PointToPlaneResidual<Scalar> into;
+    REQUIRE(matcher.matchInto(p_body, T, cov, into, pose));
+    CHECK(into.h == got->h);
+  }
+  INFO(matched << " matched, " << indefinite << " indefinite covariances, " << with_pose << " with pose covariance");
+  CHECK(matched > 1500);
+  CHECK(matched < 3800);  // some points are off every plane
+  vmpp::PointToPlaneResidual<Scalar> untouched;
+  untouched.h = Scalar(42);
+  CHECK_FALSE(matcher.matchInto(vmpp::Vec3<Scalar>(Scalar(2), Scalar(2), Scalar(1.2)), Eigen::Transform<Scalar, 3, Eigen::Isometry>::Identity(),
+                                Scalar(4e-4) * vmpp::Mat3<Scalar>::Identity(), untouched));
+  CHECK(untouched.h == Scalar(42));
+}
+
+}  // namespace
+
+TEST_CASE("match equals a plain reference of the selection rule (float and double)", "[residual][reference]") {
+  SECTION("double") { checkAgainstReference<double>(); }
+  SECTION("float") { checkAgainstReference<float>(); }
+}

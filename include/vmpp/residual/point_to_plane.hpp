@@ -8,6 +8,7 @@
 #include <optional>
 #include <stdexcept>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include <Eigen/Core>
@@ -90,54 +91,25 @@ class PointToPlaneMatcher {
   /// reported variance never includes it.
   std::optional<Residual> match(const Vector3& p_body, const Pose& T_world_body, const Matrix3& cov_body,
                                 const Matrix6* cov_pose = nullptr) const {
-    if (!p_body.allFinite() || !cov_body.allFinite()) return std::nullopt;
-    const Matrix3 R = T_world_body.linear();
-    const Vector3 p_world = R * p_body + T_world_body.translation();
-    const auto key = voxelKeyOf<Scalar>(p_world, map_->settings().voxel_size_m);
-    if (!key) return std::nullopt;
+    std::optional<Residual> r(std::in_place);
+    if (!matchInto(p_body, T_world_body, cov_body, *r, cov_pose)) r.reset();
+    return r;
+  }
 
-    std::optional<Residual> best;
-    Scalar best_z2 = Scalar(0), best_var = Scalar(0);
-    const Scalar gate2 = settings_.gate_sigma * settings_.gate_sigma;
-    const auto consider = [&](const VoxelKey& k) {
-      const auto m = map_->lookup(k);
-      if (!m || (!m->converged && !settings_.use_unconverged_planes)) return;
-      // Value and variance first; the pose Jacobian only for a candidate the gate may keep.
-      Residual r;
-      const Vector3 a = evaluateValue(*m->plane, R, p_world, cov_body, r);
-      // A plane whose covariance has lost its meaning cannot give a likelihood: skip it.
-      if (!(r.variance > Scalar(0)) || !std::isfinite(r.variance)) return;
-      Scalar gate_var = r.variance;
-      if (cov_pose) {
-        evaluatePoseJacobian(p_body, a, r);
-        gate_var += (r.J_pose * (*cov_pose) * r.J_pose.transpose())(0, 0);
-      }
-      const Scalar z2 = r.h * r.h / gate_var;
-      if (!(z2 < gate2)) return;  // two-sided: |h| beyond the gate on either side
-      // Most likely plane: highest Gaussian density of h, i.e. smallest z² + log σ².
-      if (best && !(z2 + std::log(gate_var / best_var) < best_z2)) return;
-      if (!cov_pose) evaluatePoseJacobian(p_body, a, r);
-      r.plane = m->plane;
-      r.father_id = m->father_id;
-      r.converged_plane = m->converged;
-      best.emplace(r);
-      best_z2 = z2;
-      best_var = gate_var;
-    };
-    consider(*key);
-    if (!best && settings_.search_neighbours) {
-      const Scalar size = map_->settings().voxel_size_m;
-      const Vector3 centre = key->template centre<Scalar>(size);
-      for (int axis = 0; axis < 3; ++axis) {
-        const int step = p_world(axis) >= centre(axis) ? 1 : -1;  // the nearer face
-        VoxelKey k = *key;
-        std::int32_t* comp[3] = {&k.x, &k.y, &k.z};
-        if (std::abs(static_cast<std::int64_t>(*comp[axis]) + step) > kMaxVoxelKeyComponent) continue;
-        *comp[axis] += step;
-        consider(k);
-      }
-    }
-    return best;
+  /// The same as match(), written into `out` (all fields but point_index); returns false and leaves
+  /// `out` unchanged when no plane passes the gate. For callers that keep their own buffers.
+  bool matchInto(const Vector3& p_body, const Pose& T_world_body, const Matrix3& cov_body, Residual& out,
+                 const Matrix6* cov_pose = nullptr) const {
+    if (!p_body.allFinite() || !cov_body.allFinite()) return false;
+    Query q{p_body, T_world_body.linear(), Vector3::Zero(), cov_body, cov_pose,
+            settings_.gate_sigma * settings_.gate_sigma, cov_body.cwiseAbs().sum()};
+    q.p_world = q.R * p_body + T_world_body.translation();
+    const auto key = voxelKeyOf<Scalar>(q.p_world, map_->settings().voxel_size_m);
+    if (!key) return false;
+    Best best;
+    consider(q, *key, best, out);
+    if (!best.found && settings_.search_neighbours) considerNeighbours(q, *key, best, out);
+    return best.found;
   }
 
   /// Batch form: residuals of every point of `cloud_body` with covariances from `noise`, appended to
@@ -156,12 +128,12 @@ class PointToPlaneMatcher {
                          const Matrix6* cov_pose = nullptr) const {
     using Traits = PointCloudTraits<Cloud>;
     out.clear();
+    Residual r;
     for (std::size_t i = begin; i < end; ++i) {
       const Vector3 p = Traits::template point<Scalar>(cloud_body, i);
-      auto r = match(p, T_world_body, noise.sensorCovariance(p), cov_pose);
-      if (r) {
-        r->point_index = static_cast<std::uint32_t>(i);
-        out.push_back(*r);
+      if (matchInto(p, T_world_body, noise.sensorCovariance(p), r, cov_pose)) {
+        r.point_index = static_cast<std::uint32_t>(i);
+        out.push_back(r);
       }
     }
     return out.size();
@@ -192,6 +164,99 @@ class PointToPlaneMatcher {
   static void evaluatePoseJacobian(const Vector3& p_body, const Vector3& a, Residual& r) {
     r.J_pose.template leftCols<3>() = p_body.cross(a).transpose();
     r.J_pose.template rightCols<3>() = r.normal_world.transpose();
+  }
+
+  /// One point being matched: what every candidate plane is tested with.
+  struct Query {
+    const Vector3& p_body;
+    Matrix3 R;  // R_world_body
+    Vector3 p_world;
+    const Matrix3& cov_body;
+    const Matrix6* cov_pose;
+    Scalar gate2;
+    Scalar cov_body_bound;  // Σ|Σ_b,ij| ≥ max over unit a of aᵀΣ_b a
+  };
+  /// The best candidate so far (its residual is in the caller's `out`).
+  struct Best {
+    bool found = false;
+    Scalar z2 = Scalar(0);
+    Scalar gate_var = Scalar(0);
+  };
+
+  /// Tests the plane of voxel k; writes the residual into out when it passes the gate and is more
+  /// likely than the best so far.
+  void consider(const Query& q, const VoxelKey& k, Best& best, Residual& out) const {
+    const auto m = map_->lookup(k);
+    if (!m || (!m->converged && !settings_.use_unconverged_planes)) return;
+    // Value and variance first, in locals; the residual is written only for a candidate the gate
+    // keeps and that beats the best so far.
+    const Plane<Scalar>& plane = *m->plane;
+    Eigen::Matrix<Scalar, 1, 3> J_plane;
+    Scalar variance;
+    const Scalar h = plane.signedDistanceAndVariance(q.p_world, variance, &J_plane);
+    // Early out: aᵀΣ_b a ≤ Σ|Σ_b,ij| for a unit a and any Σ_b (the sum bounds the spectral norm), so
+    // a point beyond the gate with that bound is beyond it with the exact variance; the result is
+    // the same as without the test. Not with a pose covariance, whose term is computed later.
+    if (!q.cov_pose && !(h * h < q.gate2 * (variance + q.cov_body_bound))) return;
+    const Vector3 a = q.R.transpose() * plane.normal();
+    variance += quadraticForm(q.cov_body, a);
+    // A plane whose covariance has lost its meaning cannot give a likelihood: skip it.
+    if (!(variance > Scalar(0)) || !std::isfinite(variance)) return;
+    Scalar gate_var = variance;
+    Eigen::Matrix<Scalar, 1, 6> J_pose;
+    if (q.cov_pose) {
+      poseJacobian(q.p_body, a, plane.normal(), J_pose);
+      gate_var += (J_pose * (*q.cov_pose) * J_pose.transpose())(0, 0);
+    }
+    const Scalar z2 = h * h / gate_var;
+    if (!(z2 < q.gate2)) return;  // two-sided: |h| beyond the gate on either side
+    // Most likely plane: highest Gaussian density of h, i.e. smallest z² + log σ².
+    if (best.found && !(z2 + std::log(gate_var / best.gate_var) < best.z2)) return;
+    if (!q.cov_pose) poseJacobian(q.p_body, a, plane.normal(), J_pose);
+    out.h = h;
+    out.variance = variance;
+    out.normal_world = plane.normal();
+    out.p_world = q.p_world;
+    out.J_pose = J_pose;
+    out.J_point_world = plane.normal().transpose();
+    out.J_plane = J_plane;
+    out.plane = m->plane;
+    out.father_id = m->father_id;
+    out.converged_plane = m->converged;
+    best.found = true;
+    best.z2 = z2;
+    best.gate_var = gate_var;
+  }
+
+  /// ∂h/∂[δθ δt] = [(p_b × a)ᵀ, n̂ᵀ] with a = Rᵀn̂, element by element (Eigen's packet path for a
+  /// 1x3 float block trips GCC 12's -Warray-bounds, and scalar stores forward to later loads).
+  static void poseJacobian(const Vector3& p, const Vector3& a, const Vector3& n, Eigen::Matrix<Scalar, 1, 6>& J) {
+    J(0) = p(1) * a(2) - p(2) * a(1);
+    J(1) = p(2) * a(0) - p(0) * a(2);
+    J(2) = p(0) * a(1) - p(1) * a(0);
+    J(3) = n(0);
+    J(4) = n(1);
+    J(5) = n(2);
+  }
+
+  /// aᵀ C a in scalar arithmetic (the fastest form for a 3x3 on SSE2; exact for any C).
+  static Scalar quadraticForm(const Matrix3& C, const Vector3& a) {
+    const Scalar a0 = a(0), a1 = a(1), a2 = a(2);
+    return a0 * a0 * C(0, 0) + a1 * a1 * C(1, 1) + a2 * a2 * C(2, 2) + a0 * a1 * (C(0, 1) + C(1, 0)) +
+           a0 * a2 * (C(0, 2) + C(2, 0)) + a1 * a2 * (C(1, 2) + C(2, 1));
+  }
+
+  /// The face neighbours on the point's nearer side of each axis.
+  void considerNeighbours(const Query& q, const VoxelKey& k, Best& best, Residual& out) const {
+    const Vector3 centre = k.template centre<Scalar>(map_->settings().voxel_size_m);
+    const auto step = [&](int axis) -> std::int32_t { return q.p_world(axis) >= centre(axis) ? 1 : -1; };
+    const auto inRange = [](std::int32_t c, std::int32_t s) {
+      return std::abs(static_cast<std::int64_t>(c) + s) <= kMaxVoxelKeyComponent;
+    };
+    const std::int32_t sx = step(0), sy = step(1), sz = step(2);
+    if (inRange(k.x, sx)) consider(q, k.offset(sx, 0, 0), best, out);
+    if (inRange(k.y, sy)) consider(q, k.offset(0, sy, 0), best, out);
+    if (inRange(k.z, sz)) consider(q, k.offset(0, 0, sz), best, out);
   }
 
   const VoxelMap<Scalar>* map_;
