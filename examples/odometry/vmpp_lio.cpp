@@ -40,7 +40,7 @@ int main(int argc, char** argv) {
   std::string scene = "corridor", lidar = "spinning", kitti_dir, out_path = "vmpp_lio_trajectory.tum", summary_path,
               plot_path, fusion = "exact", map_csv = "vmpp_lio_map.csv", gt_path = "vmpp_lio_ground_truth.tum";
   unsigned seed = 1;
-  double duration_s = 0;
+  double duration_s = 0, laps = 0;
   bool no_merging = false, no_plot = false;
   vmpp_examples::LioSettings lio;
   app.add_option("--scene", scene, "simulated scene: corridor, street, forest, dynamic")
@@ -48,6 +48,8 @@ int main(int argc, char** argv) {
   app.add_option("--lidar", lidar, "simulated LiDAR: spinning, rosette")->check(CLI::IsMember({"spinning", "rosette"}));
   app.add_option("--seed", seed, "simulation seed");
   app.add_option("--duration", duration_s, "simulate only the first seconds (0: whole path)")->check(CLI::NonNegativeNumber);
+  app.add_option("--laps", laps, "times round the scene's loop (0: the scene's own: dynamic 2, others 1)")
+      ->check(CLI::NonNegativeNumber);
   app.add_option("--kitti", kitti_dir, "read a sequence written by vmpp_sim instead of simulating");
   app.add_option("--out", out_path, "estimated trajectory (TUM)");
   app.add_option("--ground-truth-out", gt_path, "ground truth at the scan ends (TUM)");
@@ -82,6 +84,7 @@ int main(int argc, char** argv) {
       ss.lidar = vmpp_sim::lidarTypeFromName(lidar);
       ss.seed = seed;
       ss.duration_s = duration_s;
+      ss.laps = laps;
       seq = vmpp_sim::simulateLazy(ss);
     }
     lio.T_body_lidar = seq.T_body_lidar;

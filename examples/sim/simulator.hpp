@@ -63,11 +63,12 @@ struct SimSettings {
   /// T_body_lidar: the LiDAR's pose in the IMU (body) frame.
   Eigen::Isometry3d T_body_lidar = Eigen::Translation3d(0.05, 0.0, 0.10) * Eigen::Isometry3d::Identity();
   double duration_s = 0;  ///< 0: the whole path
+  double laps = 0;        ///< times round the scene's loop; 0: the scene's own (dynamic 2, the others 1)
 };
 
 class Simulator {
  public:
-  explicit Simulator(const SimSettings& s) : s_(s), spec_(makeScene(s.scene, s.seed)), traj_(spec_.path), rng_(s.seed) {
+  explicit Simulator(const SimSettings& s) : s_(s), spec_(sceneFor(s)), traj_(spec_.path), rng_(s.seed) {
     if (!(s.scan_period_s > 0) || !(s.imu_rate_hz > 0) || s.range_stddev_m < 0 || s.bearing_stddev_rad < 0)
       throw std::invalid_argument("SimSettings: periods and rates must be > 0 and noise >= 0");
     duration_ = s.duration_s > 0 ? std::min(s.duration_s, traj_.duration()) : traj_.duration();
@@ -148,6 +149,13 @@ class Simulator {
   }
 
  private:
+  static SceneSpec sceneFor(const SimSettings& s) {
+    if (!(s.laps >= 0)) throw std::invalid_argument("SimSettings: laps must be >= 0 (0: the scene's own)");
+    SceneSpec spec = makeScene(s.scene, s.seed);
+    if (s.laps > 0) spec.path.laps = s.laps;
+    return spec;
+  }
+
   SimSettings s_;
   SceneSpec spec_;
   GroundTruthTrajectory traj_;

@@ -20,6 +20,8 @@ int main(int argc, char** argv) {
   app.add_option("--out", out, "output folder")->required();
   app.add_option("--seed", s.seed, "random seed");
   app.add_option("--duration", s.duration_s, "only the first seconds (0: the whole path)")->check(CLI::NonNegativeNumber);
+  app.add_option("--laps", s.laps, "times round the scene's loop (0: the scene's own: dynamic 2, others 1)")
+      ->check(CLI::NonNegativeNumber);
   app.add_option("--range-noise", s.range_stddev_m, "range noise sigma, m")->check(CLI::NonNegativeNumber);
   CLI11_PARSE(app, argc, argv);
   try {

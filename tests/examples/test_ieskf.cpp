@@ -2,6 +2,7 @@
 // consistency with them: the propagation Jacobian against numeric differentiation, a static IMU
 // keeping the state still, perfect IMU data reproducing the ground truth, and de-skew with the true
 // trajectory putting every point back on the scene.
+#include <limits>
 #include <catch2/catch.hpp>
 
 #include <cmath>
@@ -139,6 +140,28 @@ TEST_CASE("Simulator: deterministic from the seed", "[sim]") {
   CHECK((sc.points_lidar[100] - sa.points_lidar[100]).norm() > 0);
   CHECK(a.imu()[500].acc_mps2 == b.imu()[500].acc_mps2);
   CHECK_THROWS_WITH(vmpp_sim::makeScene("moon"), Catch::Contains("unknown scene 'moon'"));
+}
+
+TEST_CASE("Simulator: laps override the scene's own and are validated", "[sim]") {
+  vmpp_sim::SimSettings s;
+  s.scene = "corridor";
+  const vmpp_sim::Simulator one(s);
+  s.laps = 2;
+  const vmpp_sim::Simulator two(s);
+  // A second lap adds one loop's time (the start and end pauses stay as they are).
+  const double lap_s = one.trajectory().loopLength() / 1.5;  // the corridor is driven at 1.5 m/s
+  REQUIRE(lap_s > 50);
+  CHECK(two.trajectory().duration() - one.trajectory().duration() == Approx(lap_s).epsilon(1e-9));
+  // The dynamic scene drives two laps of its own; laps = 1 makes it one.
+  s.scene = "dynamic";
+  s.laps = 0;
+  const double dyn2 = vmpp_sim::Simulator(s).trajectory().duration();
+  s.laps = 1;
+  CHECK(dyn2 - vmpp_sim::Simulator(s).trajectory().duration() == Approx(lap_s).epsilon(1e-9));
+  s.laps = -1;
+  CHECK_THROWS_WITH(vmpp_sim::Simulator(s), Catch::Contains("laps"));
+  s.laps = std::numeric_limits<double>::quiet_NaN();
+  CHECK_THROWS_WITH(vmpp_sim::Simulator(s), Catch::Contains("laps"));
 }
 
 TEST_CASE("De-skew with the true trajectory puts a moving sweep back on the scene", "[sim][deskew]") {
