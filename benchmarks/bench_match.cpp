@@ -58,34 +58,46 @@ std::vector<Eigen::Vector3d> scanOrder(std::vector<Eigen::Vector3d> q) {
   return q;
 }
 
+/// Map and queries in scalar type S: vmpp's map and matcher in S; the baseline's k-d tree is float
+/// (as FAST-LIO's PCL points) and its plane fit in S.
+template <class S>
 struct Fixture {
+  using Vec3 = Eigen::Matrix<S, 3, 1>;
   std::vector<Eigen::Vector3d> map_points = hall(200000, 1);
-  std::vector<Eigen::Vector3d> random_queries = hall(1 << 16, 2);
-  std::vector<Eigen::Vector3d> scan_queries = scanOrder(random_queries);
-  vmpp::PointNoiseModeld noise;
-  vmpp::VoxelMapd map;
+  std::vector<Vec3> random_queries = cast(hall(1 << 16, 2));
+  std::vector<Vec3> scan_queries = cast(scanOrder(hall(1 << 16, 2)));
+  vmpp::PointNoiseModel<S> noise;
+  vmpp::VoxelMap<S> map;
   Cloud cloud;
   std::unique_ptr<KdTree> tree;
   Fixture() {
-    map.insert(map_points, Eigen::Isometry3d::Identity(), noise);
+    map.insert(cast(map_points), Eigen::Transform<S, 3, Eigen::Isometry>::Identity(), noise);
     for (const auto& p : map_points) cloud.pts.push_back(p.cast<float>());
     tree = std::make_unique<KdTree>(3, cloud, nanoflann::KDTreeSingleIndexAdaptorParams(10));
   }
+  static std::vector<Vec3> cast(const std::vector<Eigen::Vector3d>& in) {
+    std::vector<Vec3> out;
+    out.reserve(in.size());
+    for (const auto& p : in) out.push_back(p.template cast<S>());
+    return out;
+  }
 };
 
-Fixture& fixture() {
-  static Fixture f;
+template <class S>
+Fixture<S>& fixture() {
+  static Fixture<S> f;
   return f;
 }
 
+template <class S>
 void BM_MatchVmpp(benchmark::State& state) {
-  Fixture& f = fixture();
+  Fixture<S>& f = fixture<S>();
   const auto& queries = state.range(0) ? f.scan_queries : f.random_queries;
-  const vmpp::PointToPlaneMatcher<double> matcher(f.map);
-  const Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
+  const vmpp::PointToPlaneMatcher<S> matcher(f.map);
+  const Eigen::Transform<S, 3, Eigen::Isometry> T = Eigen::Transform<S, 3, Eigen::Isometry>::Identity();
   std::size_t i = 0, hits = 0, n = 0;
   for (auto _ : state) {
-    const Eigen::Vector3d& p = queries[i];
+    const auto& p = queries[i];
     const auto r = matcher.match(p, T, f.noise.sensorCovariance(p));
     hits += r.has_value();
     ++n;
@@ -96,29 +108,32 @@ void BM_MatchVmpp(benchmark::State& state) {
   state.SetItemsProcessed(std::int64_t(n));
 }
 
+template <class S>
 void BM_MatchKnn5PlaneBaseline(benchmark::State& state) {
-  Fixture& f = fixture();
+  using Vec3 = Eigen::Matrix<S, 3, 1>;
+  Fixture<S>& f = fixture<S>();
   const auto& queries = state.range(0) ? f.scan_queries : f.random_queries;
-  const Eigen::Matrix3d R = Eigen::Matrix3d::Identity();
+  const Eigen::Matrix<S, 3, 3> R = Eigen::Matrix<S, 3, 3>::Identity();
   std::size_t i = 0, hits = 0, n = 0;
   std::uint32_t idx[5];
   float d2[5];
   for (auto _ : state) {
-    const Eigen::Vector3f q = queries[i].cast<float>();
+    const Eigen::Vector3f q = queries[i].template cast<float>();
     ++n;
     if (f.tree->knnSearch(q.data(), 5, idx, d2) == 5 && d2[4] < 1.0f) {
-      Eigen::Matrix<double, 5, 3> A;
-      for (int k = 0; k < 5; ++k) A.row(k) = f.cloud.pts[idx[k]].cast<double>().transpose();
-      const Eigen::Vector3d nrm_raw = A.colPivHouseholderQr().solve(-Eigen::Matrix<double, 5, 1>::Ones());
-      const double inv = 1.0 / nrm_raw.norm();
-      const Eigen::Vector3d nrm = nrm_raw * inv;
+      Eigen::Matrix<S, 5, 3> A;
+      for (int k = 0; k < 5; ++k) A.row(k) = f.cloud.pts[idx[k]].template cast<S>().transpose();
+      const Vec3 nrm_raw = A.colPivHouseholderQr().solve(-Eigen::Matrix<S, 5, 1>::Ones());
+      const S inv = S(1) / nrm_raw.norm();
+      const Vec3 nrm = nrm_raw * inv;
       bool planar = true;
-      for (int k = 0; k < 5; ++k) planar = planar && std::abs(nrm.dot(A.row(k).transpose()) + inv) < 0.1;
+      for (int k = 0; k < 5; ++k) planar = planar && std::abs(nrm.dot(A.row(k).transpose()) + inv) < S(0.1);
       if (planar) {
-        const Eigen::Vector3d p = queries[i];
-        const double h = nrm.dot(p) + inv;
-        Eigen::Matrix<double, 1, 6> J;
-        J << -nrm.transpose() * R * vmpp::skew<double>(p), nrm.transpose();
+        const Vec3& p = queries[i];
+        const S h = nrm.dot(p) + inv;
+        Eigen::Matrix<S, 1, 6> J;
+        const Vec3 j_rot = -(vmpp::skew<S>(p).transpose() * (R.transpose() * nrm));  // (−nᵀR[p]×)ᵀ
+        J << j_rot(0), j_rot(1), j_rot(2), nrm(0), nrm(1), nrm(2);
         benchmark::DoNotOptimize(h);
         benchmark::DoNotOptimize(J);
         ++hits;
@@ -132,13 +147,16 @@ void BM_MatchKnn5PlaneBaseline(benchmark::State& state) {
 
 }  // namespace
 
-BENCHMARK(BM_MatchVmpp)->Arg(1)->Arg(0);
-BENCHMARK(BM_MatchKnn5PlaneBaseline)->Arg(1)->Arg(0);
+// Arg 1: scan order, arg 0: random order.
+BENCHMARK_TEMPLATE(BM_MatchVmpp, double)->Arg(1)->Arg(0);
+BENCHMARK_TEMPLATE(BM_MatchKnn5PlaneBaseline, double)->Arg(1)->Arg(0);
+BENCHMARK_TEMPLATE(BM_MatchVmpp, float)->Arg(1)->Arg(0);
+BENCHMARK_TEMPLATE(BM_MatchKnn5PlaneBaseline, float)->Arg(1)->Arg(0);
 
 namespace {
 /// Lookup alone (point → father plane), the part of a match that touches the map.
 void BM_LookupOnly(benchmark::State& state) {
-  Fixture& f = fixture();
+  Fixture<double>& f = fixture<double>();
   const auto& queries = state.range(0) ? f.scan_queries : f.random_queries;
   std::size_t i = 0;
   for (auto _ : state) {
@@ -148,7 +166,7 @@ void BM_LookupOnly(benchmark::State& state) {
 }
 /// The sensor covariance of the point, which a match needs for σ_h².
 void BM_SensorCovariance(benchmark::State& state) {
-  Fixture& f = fixture();
+  Fixture<double>& f = fixture<double>();
   std::size_t i = 0;
   for (auto _ : state) {
     benchmark::DoNotOptimize(f.noise.sensorCovariance(f.scan_queries[i]));
