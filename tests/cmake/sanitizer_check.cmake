@@ -9,8 +9,10 @@ set(_compiler)
 if(CLANG)
   set(_compiler -DCMAKE_CXX_COMPILER=${CLANG})
 endif()
+# Unity build: one translation unit per test executable instantiates the map templates once instead
+# of once per file (measured: 304 instead of 404 CPU-seconds for the three targets, same results).
 execute_process(COMMAND ${CMAKE_COMMAND} -S ${SRC} -B ${BIN} ${_compiler} -DCMAKE_BUILD_TYPE= -DVMPP_SANITIZE=ON
-                        -DVMPP_BUILD_BENCHMARKS=OFF -DVMPP_HEADER_CHECK=OFF -DVMPP_INSTALL=OFF
+                        -DVMPP_BUILD_BENCHMARKS=OFF -DVMPP_HEADER_CHECK=OFF -DVMPP_INSTALL=OFF -DCMAKE_UNITY_BUILD=ON
                 RESULT_VARIABLE rc OUTPUT_QUIET)
 if(rc)
   message(FATAL_ERROR "sanitizer build: configure failed (${rc})")
