@@ -65,8 +65,6 @@ class Plane {
   /// Unit normal n̂ = Ω/‖Ω‖ in xyz; its main-axis component is positive. Computed once, when the
   /// plane is made (a plane is immutable), because every residual needs it.
   const Vector3& normal() const noexcept { return unit_normal_; }
-  /// 1/‖Ω‖ (≤ 1, since Ω's main-axis component is 1).
-  Scalar inverseOmegaNorm() const noexcept { return inv_norm_; }
 
   /// Signed distance h(p) = (Ωᵀ(p − anchor) + δ)/‖Ω‖, metres; positive on the side n̂ points to.
   /// Optionally, from the same Ω and ‖Ω‖, the unit normal and ∂h/∂(a, b, δ) (DESIGN §6):
@@ -74,13 +72,12 @@ class Plane {
   /// (The paper and its code print x(1 − h/‖Ω‖²)/‖Ω‖, which is wrong unless h ≈ 0.)
   Scalar signedDistance(const Vector3& p_world, Eigen::Matrix<Scalar, 1, 3>* J_h_params = nullptr,
                         Vector3* unit_normal = nullptr) const {
-    const Scalar inv_norm = inv_norm_;
     const Vector3 d = p_world - anchor_;
-    const Scalar h = unit_normal_.dot(d) + params_(2) * inv_norm;  // = (Ωᵀd + δ)/‖Ω‖
+    const Scalar h = distanceAt(d);
     if (J_h_params) {
-      const auto idx = uvwIndices(axis_);
-      *J_h_params << (d(idx[0]) - h * params_(0) * inv_norm) * inv_norm,
-          (d(idx[1]) - h * params_(1) * inv_norm) * inv_norm, inv_norm;
+      Scalar j0, j1;
+      paramsGradientAt(d, h, j0, j1);
+      *J_h_params << j0, j1, inv_norm_;
     }
     if (unit_normal) *unit_normal = unit_normal_;
     return h;
@@ -105,17 +102,12 @@ class Plane {
   /// evaluation of the small products slows down (the stores and the wider loads do not forward).
   Scalar signedDistanceAndVariance(const Vector3& p_world, Scalar& variance,
                                    Eigen::Matrix<Scalar, 1, 3>* J_h_params = nullptr) const {
-    const Scalar inv_norm = inv_norm_;
     const Vector3 d = p_world - anchor_;
-    const Scalar h = unit_normal_.dot(d) + params_(2) * inv_norm;
-    const auto idx = uvwIndices(axis_);
-    const Scalar j0 = (d(idx[0]) - h * params_(0) * inv_norm) * inv_norm;
-    const Scalar j1 = (d(idx[1]) - h * params_(1) * inv_norm) * inv_norm;
-    const Scalar j2 = inv_norm;
-    variance = j0 * j0 * cov_(0, 0) + j1 * j1 * cov_(1, 1) + j2 * j2 * cov_(2, 2) +
-               j0 * j1 * (cov_(0, 1) + cov_(1, 0)) + j0 * j2 * (cov_(0, 2) + cov_(2, 0)) +
-               j1 * j2 * (cov_(1, 2) + cov_(2, 1));
-    if (J_h_params) *J_h_params << j0, j1, j2;
+    const Scalar h = distanceAt(d);
+    Scalar j0, j1;
+    paramsGradientAt(d, h, j0, j1);
+    variance = quadraticForm(cov_, j0, j1, inv_norm_);
+    if (J_h_params) *J_h_params << j0, j1, inv_norm_;
     return h;
   }
 
@@ -225,6 +217,15 @@ class Plane {
   }
 
  private:
+  /// h at d = p − anchor: (Ωᵀd + δ)/‖Ω‖.
+  Scalar distanceAt(const Vector3& d) const { return unit_normal_.dot(d) + params_(2) * inv_norm_; }
+  /// ∂h/∂a and ∂h/∂b at d = p − anchor where the distance is h (∂h/∂δ is 1/‖Ω‖; DESIGN §6).
+  void paramsGradientAt(const Vector3& d, Scalar h, Scalar& j_a, Scalar& j_b) const {
+    const auto idx = uvwIndices(axis_);
+    j_a = (d(idx[0]) - h * params_(0) * inv_norm_) * inv_norm_;
+    j_b = (d(idx[1]) - h * params_(1) * inv_norm_) * inv_norm_;
+  }
+
   Axis axis_ = Axis::Z;
   Vector3 anchor_ = Vector3::Zero();
   Vector3 params_ = Vector3::Zero();

@@ -68,6 +68,15 @@ Mat3<Scalar> skew(const Vec3<Scalar>& v) {
   return S;
 }
 
+/// aᵀ C a for a 3x3 C (symmetric or not) and a = (a0, a1, a2), in scalar arithmetic: on the hot
+/// paths (residual variances) this beats Eigen's mixed scalar/packet evaluation of a 1x3·3x3·3x1
+/// product, whose stores and wider loads do not forward.
+template <typename Scalar>
+Scalar quadraticForm(const Mat3<Scalar>& C, Scalar a0, Scalar a1, Scalar a2) {
+  return a0 * a0 * C(0, 0) + a1 * a1 * C(1, 1) + a2 * a2 * C(2, 2) + a0 * a1 * (C(0, 1) + C(1, 0)) +
+         a0 * a2 * (C(0, 2) + C(2, 0)) + a1 * a2 * (C(1, 2) + C(2, 1));
+}
+
 namespace detail {
 
 /// Largest magnitude accepted for a coordinate relative to an accumulator anchor and for a

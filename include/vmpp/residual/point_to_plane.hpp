@@ -144,28 +144,18 @@ class PointToPlaneMatcher {
   static Residual evaluate(const Plane<Scalar>& plane, const Vector3& p_body, const Matrix3& R_world_body,
                            const Vector3& p_world, const Matrix3& cov_body) {
     Residual r;
-    evaluatePoseJacobian(p_body, evaluateValue(plane, R_world_body, p_world, cov_body, r), r);
+    const Vector3& n = plane.normal();
+    r.p_world = p_world;
+    r.h = plane.signedDistanceAndVariance(p_world, r.variance, &r.J_plane);
+    r.normal_world = n;
+    r.J_point_world = n.transpose();
+    const Vector3 a = R_world_body.transpose() * n;
+    r.variance += quadraticForm(cov_body, a(0), a(1), a(2));
+    poseJacobian(p_body, a, n, r.J_pose);
     return r;
   }
 
  private:
-  /// h, n̂, ∂h/∂p_world, ∂h/∂(a, b, δ) and σ_h² into r; returns a = Rᵀn̂ for the pose Jacobian.
-  static Vector3 evaluateValue(const Plane<Scalar>& plane, const Matrix3& R_world_body, const Vector3& p_world,
-                               const Matrix3& cov_body, Residual& r) {
-    r.p_world = p_world;
-    r.h = plane.signedDistance(p_world, &r.J_plane, &r.normal_world);
-    r.J_point_world = r.normal_world.transpose();
-    const Vector3 a = R_world_body.transpose() * r.normal_world;
-    r.variance = (r.J_plane * plane.covariance() * r.J_plane.transpose())(0, 0) + a.dot(cov_body * a);
-    return a;
-  }
-
-  /// ∂h/∂[δθ δt] into r, from a = Rᵀn̂ (needs r.normal_world).
-  static void evaluatePoseJacobian(const Vector3& p_body, const Vector3& a, Residual& r) {
-    r.J_pose.template leftCols<3>() = p_body.cross(a).transpose();
-    r.J_pose.template rightCols<3>() = r.normal_world.transpose();
-  }
-
   /// One point being matched: what every candidate plane is tested with.
   struct Query {
     const Vector3& p_body;
@@ -199,7 +189,7 @@ class PointToPlaneMatcher {
     // the same as without the test. Not with a pose covariance, whose term is computed later.
     if (!q.cov_pose && !(h * h < q.gate2 * (variance + q.cov_body_bound))) return;
     const Vector3 a = q.R.transpose() * plane.normal();
-    variance += quadraticForm(q.cov_body, a);
+    variance += quadraticForm(q.cov_body, a(0), a(1), a(2));
     // A plane whose covariance has lost its meaning cannot give a likelihood: skip it.
     if (!(variance > Scalar(0)) || !std::isfinite(variance)) return;
     Scalar gate_var = variance;
@@ -237,13 +227,6 @@ class PointToPlaneMatcher {
     J(3) = n(0);
     J(4) = n(1);
     J(5) = n(2);
-  }
-
-  /// aᵀ C a in scalar arithmetic (the fastest form for a 3x3 on SSE2; exact for any C).
-  static Scalar quadraticForm(const Matrix3& C, const Vector3& a) {
-    const Scalar a0 = a(0), a1 = a(1), a2 = a(2);
-    return a0 * a0 * C(0, 0) + a1 * a1 * C(1, 1) + a2 * a2 * C(2, 2) + a0 * a1 * (C(0, 1) + C(1, 0)) +
-           a0 * a2 * (C(0, 2) + C(2, 0)) + a1 * a2 * (C(1, 2) + C(2, 1));
   }
 
   /// The face neighbours on the point's nearer side of each axis.
