@@ -72,9 +72,24 @@ class PointNoiseModel {
       // Also taken for NaN input: the result stays a valid covariance.
       return sd2 * Matrix3::Identity();
     }
-    const Scalar st2 = settings_.bearing_stddev_rad * settings_.bearing_stddev_rad;
-    const Matrix3 ww = p_sensor * p_sensor.transpose() / d2;  // ωωᵀ
-    return sd2 * ww + (d2 * st2) * (Matrix3::Identity() - ww);
+    // = k·ppᵀ + (d²σ_θ²)·I with k = (σ_d² − d²σ_θ²)/d², element by element: one division, and the
+    // caller (every residual) reads the entries as scalars, which a packet evaluation would store
+    // in a form those loads cannot forward from.
+    const Scalar tangential = d2 * settings_.bearing_stddev_rad * settings_.bearing_stddev_rad;
+    const Scalar k = (sd2 - tangential) / d2;
+    const Scalar x = p_sensor.x(), y = p_sensor.y(), z = p_sensor.z();
+    const Scalar xy = k * x * y, xz = k * x * z, yz = k * y * z;
+    Matrix3 cov;
+    cov(0, 0) = k * x * x + tangential;
+    cov(1, 1) = k * y * y + tangential;
+    cov(2, 2) = k * z * z + tangential;
+    cov(0, 1) = xy;
+    cov(1, 0) = xy;
+    cov(0, 2) = xz;
+    cov(2, 0) = xz;
+    cov(1, 2) = yz;
+    cov(2, 1) = yz;
+    return cov;
   }
 
   /// World covariance of p_world = R·p_body + t (paper eq. 3, corrected), in m²:

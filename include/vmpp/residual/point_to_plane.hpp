@@ -100,9 +100,13 @@ class PointToPlaneMatcher {
   /// `out` unchanged when no plane passes the gate. For callers that keep their own buffers.
   bool matchInto(const Vector3& p_body, const Pose& T_world_body, const Matrix3& cov_body, Residual& out,
                  const Matrix6* cov_pose = nullptr) const {
-    if (!p_body.allFinite() || !cov_body.allFinite()) return false;
+    if (!p_body.allFinite()) return false;
+    const Scalar cov_abs_sum = absSum(cov_body);
+    // Σ|Σ_ij| is finite when every entry is; only an infinite or NaN sum needs the entry-wise test
+    // (finite entries near the type's limit can overflow the sum, and still count as valid).
+    if (!std::isfinite(cov_abs_sum) && !cov_body.allFinite()) return false;
     Query q{p_body, T_world_body.linear(), Vector3::Zero(), cov_body, cov_pose,
-            settings_.gate_sigma * settings_.gate_sigma, cov_body.cwiseAbs().sum()};
+            settings_.gate_sigma * settings_.gate_sigma, cov_abs_sum};
     q.p_world = q.R * p_body + T_world_body.translation();
     const auto key = voxelKeyOf<Scalar>(q.p_world, map_->settings().voxel_size_m);
     if (!key) return false;
@@ -196,7 +200,7 @@ class PointToPlaneMatcher {
     Eigen::Matrix<Scalar, 1, 6> J_pose;
     if (q.cov_pose) {
       poseJacobian(q.p_body, a, plane.normal(), J_pose);
-      gate_var += (J_pose * (*q.cov_pose) * J_pose.transpose())(0, 0);
+      gate_var += poseVariance(J_pose, *q.cov_pose);
     }
     const Scalar z2 = h * h / gate_var;
     if (!(z2 < q.gate2)) return;  // two-sided: |h| beyond the gate on either side
@@ -216,6 +220,26 @@ class PointToPlaneMatcher {
     best.found = true;
     best.z2 = z2;
     best.gate_var = gate_var;
+  }
+
+  /// J Σ_pose Jᵀ for the 1x6 pose Jacobian, in scalars like quadraticForm (Σ_pose need not be
+  /// symmetric: every entry is used).
+  static Scalar poseVariance(const Eigen::Matrix<Scalar, 1, 6>& J, const Matrix6& cov_pose) {
+    Scalar sum = Scalar(0);
+    for (int j = 0; j < 6; ++j) {
+      Scalar col = Scalar(0);
+      for (int i = 0; i < 6; ++i) col += J(i) * cov_pose(i, j);
+      sum += col * J(j);
+    }
+    return sum;
+  }
+
+  /// Σ|C_ij| over the nine entries, as scalars (the covariance was just written element by element:
+  /// packet loads of it would not forward from those stores).
+  static Scalar absSum(const Matrix3& C) {
+    using std::abs;
+    return abs(C(0, 0)) + abs(C(1, 1)) + abs(C(2, 2)) + abs(C(0, 1)) + abs(C(1, 0)) + abs(C(0, 2)) +
+           abs(C(2, 0)) + abs(C(1, 2)) + abs(C(2, 1));
   }
 
   /// ∂h/∂[δθ δt] = [(p_b × a)ᵀ, n̂ᵀ] with a = Rᵀn̂, element by element (Eigen's packet path for a
