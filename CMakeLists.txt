@@ -16,6 +16,7 @@ option(VMPP_INSTALL "Generate vmpp's install rules" ${VMPP_IS_TOP_LEVEL})
 option(VMPP_SANITIZE "Build everything with AddressSanitizer and UndefinedBehaviorSanitizer" OFF)
 option(VMPP_FUZZ "Build the libFuzzer target only (needs clang)" OFF)
 option(VMPP_HEADER_CHECK "Compile every public header on its own (warnings are errors)" ${VMPP_IS_TOP_LEVEL})
+option(VMPP_UNITY_TESTS "Compile each test executable as one translation unit: the map templates are instantiated once per executable, not once per file (faster full builds; OFF rebuilds only the edited test file)" ON)
 
 if(NOT TARGET Eigen3::Eigen)
   find_package(Eigen3 3.3 REQUIRED NO_MODULE)

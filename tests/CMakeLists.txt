@@ -4,6 +4,14 @@ include(Catch)
 
 add_library(vmpp_test_main OBJECT test_main.cpp)
 target_link_libraries(vmpp_test_main PUBLIC Catch2::Catch2)
+# The runner of the real-data tests (skips when the dataset folder is absent), shared by two tests.
+add_library(vmpp_realdata_main OBJECT realdata/realdata_main.cpp)
+target_link_libraries(vmpp_realdata_main PUBLIC Catch2::Catch2)
+# The two runners only compile Catch2's own implementation, whose speed does not matter to the tests:
+# unoptimised it builds in 10 s instead of 24 s (GCC 12), and CI is bound by total compile time.
+if(CMAKE_CXX_COMPILER_ID MATCHES "GNU|Clang")
+  set_source_files_properties(test_main.cpp realdata/realdata_main.cpp PROPERTIES COMPILE_OPTIONS -O0)
+endif()
 
 # Real recorded data lives beside the project (../shared/data); tests that need it skip without it.
 set(VMPP_SHARED_DATA_DIR "${PROJECT_SOURCE_DIR}/../shared/data" CACHE PATH "Folder of the real datasets")
@@ -13,6 +21,9 @@ function(vmpp_add_test name)
   target_include_directories(${name} PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
   target_link_libraries(${name} PRIVATE vmpp::vmpp Catch2::Catch2 Threads::Threads vmpp_project_warnings)
   target_compile_definitions(${name} PRIVATE VMPP_SHARED_DATA_DIR="${VMPP_SHARED_DATA_DIR}")
+  if(VMPP_UNITY_TESTS)
+    set_target_properties(${name} PROPERTIES UNITY_BUILD ON)
+  endif()
   catch_discover_tests(${name} TEST_PREFIX "${name}: ")
 endfunction()
 
@@ -80,13 +91,16 @@ add_test(NAME vmpp_lio_bad_option COMMAND ${CMAKE_COMMAND} "-DCMD=$<TARGET_FILE:
                                           "-DEXPECT=--scene: moon not in" -P ${CMAKE_CURRENT_SOURCE_DIR}/cmake/expect_failure.cmake)
 
 # Tests on real recorded data: one ctest per dataset, skipped (exit 77) when the folder is absent.
-add_executable(vmpp_test_realdata realdata/realdata_main.cpp realdata/test_registration_pair.cpp
+add_executable(vmpp_test_realdata $<TARGET_OBJECTS:vmpp_realdata_main> realdata/test_registration_pair.cpp
                realdata/test_imu_trajectory.cpp realdata/test_deskew_newer06.cpp)
 target_include_directories(vmpp_test_realdata PRIVATE ${CMAKE_CURRENT_SOURCE_DIR} ${PROJECT_SOURCE_DIR}/examples)
+if(VMPP_UNITY_TESTS)
+  set_target_properties(vmpp_test_realdata PROPERTIES UNITY_BUILD ON)
+endif()
 target_link_libraries(vmpp_test_realdata PRIVATE vmpp::vmpp Catch2::Catch2 Threads::Threads vmpp_project_warnings)
 add_test(NAME realdata_registration_pair
          COMMAND vmpp_test_realdata ${VMPP_SHARED_DATA_DIR}/registration_pair "[registration]")
-add_executable(vmpp_test_realdata_lo realdata/realdata_main.cpp realdata/test_vmpp_lo_balm.cpp)
+add_executable(vmpp_test_realdata_lo $<TARGET_OBJECTS:vmpp_realdata_main> realdata/test_vmpp_lo_balm.cpp)
 target_link_libraries(vmpp_test_realdata_lo PRIVATE Catch2::Catch2 vmpp_project_warnings)
 target_compile_definitions(vmpp_test_realdata_lo PRIVATE VMPP_LO_EXE="$<TARGET_FILE:vmpp_lo>")
 add_dependencies(vmpp_test_realdata_lo vmpp_lo)
@@ -137,12 +151,13 @@ foreach(_mode subdirectory fetchcontent)
                    --test-command vmpp_consumer)
 endforeach()
 
-# 4. Copy include/vmpp into a scratch folder and compile the minimal example with a plain compiler call.
+# 4. Copy include/vmpp into a scratch folder and compile the README's snippet (map, insert, residual)
+#    with a plain compiler call.
 get_target_property(_eigen_inc Eigen3::Eigen INTERFACE_INCLUDE_DIRECTORIES)
 add_test(NAME copy_headers_compile
          COMMAND ${CMAKE_COMMAND} -DSRC_INCLUDE=${PROJECT_SOURCE_DIR}/include/vmpp -DSCRATCH=${_consumer_bin}/copied
                  -DCXX=${CMAKE_CXX_COMPILER} "-DEIGEN_INCLUDE=${_eigen_inc}"
-                 -DSOURCE=${PROJECT_SOURCE_DIR}/examples/minimal/minimal.cpp
+                 -DSOURCE=${PROJECT_BINARY_DIR}/readme_snippet/readme_snippet.cpp
                  -P ${CMAKE_CURRENT_SOURCE_DIR}/cmake/copy_headers_compile.cmake)
 
 # Sanitizers and fuzzing, run from the normal build so that the README's test command (and .ci/run)

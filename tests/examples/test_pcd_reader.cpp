@@ -6,9 +6,10 @@
 #include <fstream>
 
 #include "datasets/pcd_reader.hpp"
+#include "examples/scratch.hpp"
 
 namespace {
-std::string scratch(const std::string& name) { return std::string(VMPP_TEST_SCRATCH_DIR) + "/" + name; }
+using vmpp_test::scratch;
 
 /// A literal-only LZF stream: valid, if not small.
 std::string lzfLiterals(const std::string& raw) {

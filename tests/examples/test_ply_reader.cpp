@@ -7,9 +7,10 @@
 #include <string>
 
 #include "datasets/ply_reader.hpp"
+#include "examples/scratch.hpp"
 
 namespace {
-std::string scratch(const std::string& name) { return std::string(VMPP_TEST_SCRATCH_DIR) + "/" + name; }
+using vmpp_test::scratch;
 
 void writeFile(const std::string& path, const std::string& bytes) {
   std::ofstream(path, std::ios::binary) << bytes;
