@@ -2,6 +2,9 @@
 // Carlo, the two-sided gate, neighbour fallback, pose-covariance gating, batch and parallel forms.
 #include <catch2/catch.hpp>
 
+#include <cmath>
+#include <limits>
+
 #include <Eigen/Geometry>
 
 #include <vmpp/core/so3.hpp>
@@ -119,6 +122,32 @@ TEST_CASE("the gate is two-sided: points far in front of and behind the plane ar
   CHECK(matcher.match(Eigen::Vector3d(4.2, 4.2, 0.1 + 4 * sigma), I, cov, &cov_pose).has_value());
   // Non-finite input gives no residual.
   CHECK_FALSE(matcher.match(Eigen::Vector3d(std::nan(""), 1, 1), I, cov).has_value());
+  const Eigen::Vector3d p_near(4.2, 4.2, 0.1);
+  for (const double bad : {std::nan(""), std::numeric_limits<double>::infinity()}) {
+    Eigen::Matrix3d c = cov;
+    c(1, 2) = bad;
+    CHECK_FALSE(matcher.match(p_near, I, c).has_value());
+  }
+  // Finite entries are valid input even where their absolute sum (the gate's screening bound)
+  // overflows: a point known only along the floor's normal still matches with its exact variance,
+  Eigen::Matrix3d flat = cov;
+  flat(0, 0) = flat(1, 1) = 0.9e308;
+  const auto along_normal = matcher.match(p_near, I, flat);
+  REQUIRE(along_normal.has_value());
+  CHECK(std::isfinite(along_normal->variance));
+  // and where the variance itself overflows no plane gives a likelihood: no residual, and matchInto
+  // leaves the caller's residual as it was.
+  Eigen::Matrix3d huge = cov;
+  huge(0, 1) = huge(1, 0) = 1e308;
+  huge(0, 2) = huge(2, 0) = 1e308;
+  Matcher::Residual untouched;
+  untouched.h = 123.0;
+  CHECK_FALSE(matcher.matchInto(p_near, I, huge, untouched));
+  CHECK(untouched.h == 123.0);
+  // A very uncertain but finite point still matches a plane it lies on.
+  const auto wide = matcher.match(p_near, I, Eigen::Matrix3d(1e3 * Eigen::Matrix3d::Identity()));
+  REQUIRE(wide.has_value());
+  CHECK(wide->variance > 1e2);
 }
 
 TEST_CASE("a point across a voxel face falls back to the neighbouring voxel's plane", "[residual]") {
