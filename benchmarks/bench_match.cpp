@@ -131,6 +131,26 @@ void BM_MatchVmppPoseCov(benchmark::State& state) {
   state.SetItemsProcessed(std::int64_t(n));
 }
 
+/// The batch form the odometries use (matchAll into a reused buffer, sensor covariances from the
+/// noise model) over a whole 65k-point scan per iteration; items are points.
+template <class S>
+void BM_MatchAllVmpp(benchmark::State& state) {
+  Fixture<S>& f = fixture<S>();
+  const auto& queries = state.range(0) ? f.scan_queries : f.random_queries;
+  const vmpp::PointToPlaneMatcher<S> matcher(f.map);
+  const Eigen::Transform<S, 3, Eigen::Isometry> T = Eigen::Transform<S, 3, Eigen::Isometry>::Identity();
+  std::vector<vmpp::PointToPlaneResidual<S>> out;
+  out.reserve(queries.size());
+  std::size_t hits = 0, n = 0;
+  for (auto _ : state) {
+    hits += matcher.matchAll(queries, T, f.noise, out);
+    n += queries.size();
+    benchmark::DoNotOptimize(out.data());
+  }
+  state.counters["match_rate"] = double(hits) / double(n);
+  state.SetItemsProcessed(std::int64_t(n));
+}
+
 template <class S>
 void BM_MatchKnn5PlaneBaseline(benchmark::State& state) {
   using Vec3 = Eigen::Matrix<S, 3, 1>;
@@ -173,8 +193,10 @@ void BM_MatchKnn5PlaneBaseline(benchmark::State& state) {
 // Arg 1: scan order, arg 0: random order.
 BENCHMARK_TEMPLATE(BM_MatchVmpp, double)->Arg(1)->Arg(0);
 BENCHMARK_TEMPLATE(BM_MatchVmppPoseCov, double)->Arg(1)->Arg(0);
+BENCHMARK_TEMPLATE(BM_MatchAllVmpp, double)->Arg(1)->Arg(0);
 BENCHMARK_TEMPLATE(BM_MatchKnn5PlaneBaseline, double)->Arg(1)->Arg(0);
 BENCHMARK_TEMPLATE(BM_MatchVmpp, float)->Arg(1)->Arg(0);
+BENCHMARK_TEMPLATE(BM_MatchAllVmpp, float)->Arg(1)->Arg(0);
 BENCHMARK_TEMPLATE(BM_MatchKnn5PlaneBaseline, float)->Arg(1)->Arg(0);
 
 namespace {

@@ -79,6 +79,16 @@ Scalar quadraticForm(const Mat3<Scalar>& C, Scalar a0, Scalar a1, Scalar a2) {
 
 namespace detail {
 
+/// Starts loading the cache line at p (a hint; no effect on results). A no-op on compilers
+/// without the builtin.
+inline void prefetchRead(const void* p) noexcept {
+#if defined(__GNUC__) || defined(__clang__)
+  __builtin_prefetch(p);
+#else
+  (void)p;
+#endif
+}
+
 /// Largest magnitude accepted for a coordinate relative to an accumulator anchor and for a
 /// covariance entry: max^(1/4), so that products p²·Σ stay far from overflow even summed over
 /// billions of points (float: 1.4e9, double: 1.3e77).

@@ -8,6 +8,8 @@
 #include <stdexcept>
 #include <vector>
 
+#include "vmpp/core/types.hpp"
+
 namespace vmpp {
 
 /// Disjoint sets of voxel nodes. A root is a father plane; every other member ("kid") stores its
@@ -36,6 +38,8 @@ class PlaneForest {
 
   /// Root (father) of `id`: one array read. Precondition: contains(id).
   NodeId root(NodeId id) const noexcept { return nodes_[id].parent; }
+  /// Hint that root(id) follows soon: starts loading the node. No effect on results.
+  void prefetch(NodeId id) const noexcept { detail::prefetchRead(&nodes_[id]); }
   bool isRoot(NodeId id) const noexcept { return nodes_[id].parent == id; }
   /// Number of non-root members of the tree rooted at `root_id` (precondition: isRoot(root_id)).
   std::uint32_t kidCount(NodeId root_id) const noexcept { return nodes_[root_id].kids; }

@@ -38,6 +38,11 @@ class VoxelHashTable {
     }
   }
 
+  /// Hint that find(key) follows soon: starts loading the key's home slot. No effect on results.
+  void prefetch(const VoxelKey& key) const noexcept {
+    if (!slots_.empty()) detail::prefetchRead(&slots_[home(key)]);
+  }
+
   /// Inserts key → value if key is absent; returns the stored value and whether it was inserted.
   std::pair<std::uint32_t, bool> insert(const VoxelKey& key, std::uint32_t value) {
     if (value == kEmpty) throw std::invalid_argument("vmpp::VoxelHashTable: value kEmpty is reserved");

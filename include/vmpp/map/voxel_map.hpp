@@ -288,6 +288,18 @@ class VoxelMap {
     return std::nullopt;
   }
 
+  /// Hint that lookup(key) follows soon (batch matching issues it some points ahead): starts
+  /// loading the hash slot. No effect on results.
+  void prefetch(const VoxelKey& key) const noexcept { table_.prefetch(key); }
+  /// Second hint for the same key, a few points later: finds the voxel (its slot is loaded by now)
+  /// and starts loading its record and tree node. No effect on results.
+  void prefetchRecord(const VoxelKey& key) const noexcept {
+    const std::uint32_t v = table_.find(key);
+    if (v == VoxelHashTable::kEmpty) return;
+    detail::prefetchRead(&voxels_[v]);
+    forest_.prefetch(v);
+  }
+
   /// Father id (root voxel id) of the voxel holding p_world, if it is converged and planar.
   std::optional<std::uint32_t> fatherOf(const Vector3& p_world) const {
     const auto m = lookup(p_world);
