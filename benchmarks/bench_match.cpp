@@ -89,8 +89,9 @@ Fixture<S>& fixture() {
   return f;
 }
 
+/// Point by point with match(), with the pose covariance cov_pose in the gate when given.
 template <class S>
-void BM_MatchVmpp(benchmark::State& state) {
+void matchPointByPoint(benchmark::State& state, const vmpp::Mat6<S>* cov_pose) {
   Fixture<S>& f = fixture<S>();
   const auto& queries = state.range(0) ? f.scan_queries : f.random_queries;
   const vmpp::PointToPlaneMatcher<S> matcher(f.map);
@@ -98,7 +99,7 @@ void BM_MatchVmpp(benchmark::State& state) {
   std::size_t i = 0, hits = 0, n = 0;
   for (auto _ : state) {
     const auto& p = queries[i];
-    const auto r = matcher.match(p, T, f.noise.sensorCovariance(p));
+    const auto r = matcher.match(p, T, f.noise.sensorCovariance(p), cov_pose);
     hits += r.has_value();
     ++n;
     benchmark::DoNotOptimize(r);
@@ -108,27 +109,18 @@ void BM_MatchVmpp(benchmark::State& state) {
   state.SetItemsProcessed(std::int64_t(n));
 }
 
+template <class S>
+void BM_MatchVmpp(benchmark::State& state) {
+  matchPointByPoint<S>(state, nullptr);
+}
+
 /// The same with a pose covariance in the gate (how the odometries call it: the gate widens with
 /// the prediction's uncertainty): σ_θ = 0.5°, σ_t = 2 cm, an iteration after the first.
 template <class S>
 void BM_MatchVmppPoseCov(benchmark::State& state) {
-  Fixture<S>& f = fixture<S>();
-  const auto& queries = state.range(0) ? f.scan_queries : f.random_queries;
-  const vmpp::PointToPlaneMatcher<S> matcher(f.map);
-  const Eigen::Transform<S, 3, Eigen::Isometry> T = Eigen::Transform<S, 3, Eigen::Isometry>::Identity();
   vmpp::Mat6<S> cov_pose = vmpp::Mat6<S>::Zero();
   cov_pose.diagonal() << S(7.6e-5), S(7.6e-5), S(7.6e-5), S(4e-4), S(4e-4), S(4e-4);
-  std::size_t i = 0, hits = 0, n = 0;
-  for (auto _ : state) {
-    const auto& p = queries[i];
-    const auto r = matcher.match(p, T, f.noise.sensorCovariance(p), &cov_pose);
-    hits += r.has_value();
-    ++n;
-    benchmark::DoNotOptimize(r);
-    if (++i == queries.size()) i = 0;
-  }
-  state.counters["match_rate"] = double(hits) / double(n);
-  state.SetItemsProcessed(std::int64_t(n));
+  matchPointByPoint<S>(state, &cov_pose);
 }
 
 /// The batch form the odometries use (matchAll into a reused buffer, sensor covariances from the

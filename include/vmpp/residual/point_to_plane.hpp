@@ -100,10 +100,11 @@ class PointToPlaneMatcher {
   /// `out` unchanged when no plane passes the gate. For callers that keep their own buffers.
   bool matchInto(const Vector3& p_body, const Pose& T_world_body, const Matrix3& cov_body, Residual& out,
                  const Matrix6* cov_pose = nullptr) const {
-    if (!p_body.allFinite()) return false;
-    const Vector3 p_world = T_world_body.linear() * p_body + T_world_body.translation();
-    return matchPrepared(p_body, p_world, voxelKeyOf<Scalar>(p_world, map_->settings().voxel_size_m),
-                         T_world_body.linear(), cov_body, out, cov_pose);
+    const Matrix3 R = T_world_body.linear();
+    const Vector3 p_world = R * p_body + T_world_body.translation();
+    // No key for a non-finite world point, hence for any non-finite body point or pose.
+    const auto key = voxelKeyOf<Scalar>(p_world, map_->settings().voxel_size_m);
+    return key && matchPrepared(p_body, p_world, *key, R, cov_body, out, cov_pose);
   }
 
   /// Batch form: residuals of every point of `cloud_body` with covariances from `noise`, appended to
@@ -141,7 +142,7 @@ class PointToPlaneMatcher {
       Ahead& a = ring[j % kAhead];
       a.p_body = Traits::template point<Scalar>(cloud_body, j);
       a.p_world = R * a.p_body + t;
-      a.key = voxelKeyOf<Scalar>(a.p_world, voxel_size);  // empty for non-finite points
+      a.key = voxelKeyOf<Scalar>(a.p_world, voxel_size);  // empty for non-finite points (see matchInto)
       if (a.key) map_->prefetch(*a.key);
     };
     for (std::size_t j = begin; j < end && j < begin + kAhead; ++j) prepare(j);
@@ -150,8 +151,7 @@ class PointToPlaneMatcher {
       if (i + kAhead < end) prepare(i + kAhead);
       const std::size_t mid = i + kAhead / 2;
       if (mid < end && ring[mid % kAhead].key) map_->prefetchRecord(*ring[mid % kAhead].key);
-      if (!a.p_body.allFinite()) continue;
-      if (matchPrepared(a.p_body, a.p_world, a.key, R, noise.sensorCovariance(a.p_body), r, cov_pose)) {
+      if (a.key && matchPrepared(a.p_body, a.p_world, *a.key, R, noise.sensorCovariance(a.p_body), r, cov_pose)) {
         r.point_index = static_cast<std::uint32_t>(i);
         out.push_back(r);
       }
@@ -186,11 +186,10 @@ class PointToPlaneMatcher {
     Scalar gate2;
     Scalar cov_body_bound;  // Σ|Σ_b,ij| ≥ max over unit a of aᵀΣ_b a
   };
-  /// matchInto for a finite body point whose world point and voxel key are already computed.
-  bool matchPrepared(const Vector3& p_body, const Vector3& p_world, const std::optional<VoxelKey>& key,
+  /// matchInto for a body point whose world point and voxel key are already computed.
+  bool matchPrepared(const Vector3& p_body, const Vector3& p_world, const VoxelKey& key,
                      const Matrix3& R_world_body, const Matrix3& cov_body, Residual& out,
                      const Matrix6* cov_pose) const {
-    if (!key) return false;
     const Scalar cov_abs_sum = absSum(cov_body);
     // Σ|Σ_ij| is finite when every entry is; only an infinite or NaN sum needs the entry-wise test
     // (finite entries near the type's limit can overflow the sum, and still count as valid).
@@ -198,8 +197,8 @@ class PointToPlaneMatcher {
     const Query q{p_body, R_world_body, p_world, cov_body, cov_pose, settings_.gate_sigma * settings_.gate_sigma,
                   cov_abs_sum};
     Best best;
-    consider(q, *key, best, out);
-    if (!best.found && settings_.search_neighbours) considerNeighbours(q, *key, best, out);
+    consider(q, key, best, out);
+    if (!best.found && settings_.search_neighbours) considerNeighbours(q, key, best, out);
     return best.found;
   }
 
