@@ -338,3 +338,101 @@ TEST_CASE("match equals a plain reference of the selection rule (float and doubl
   SECTION("double") { checkAgainstReference<double>(); }
   SECTION("float") { checkAgainstReference<float>(); }
 }
+
+namespace {
+/// matchAll / matchRange (which find, prefetch and match each point at different times) against
+/// match() point by point, on a map holding converged, still-collecting and non-planar voxels.
+template <typename Scalar>
+void checkBatchPipeline() {
+  using Vec3 = vmpp::Vec3<Scalar>;
+  auto map = cornerMap<Scalar>(121);
+  auto rng = vmpp_test::makeRng(122);
+  std::vector<Vec3> extra;
+  // A sparse patch (a few points per voxel: planes still collecting) and a random blob (no plane).
+  for (int i = 0; i < 600; ++i)
+    extra.emplace_back(Vec3(Scalar(vmpp_test::uniform(rng, 5, 7)), Scalar(vmpp_test::uniform(rng, 0, 2)),
+                            Scalar(0.1 + 0.01 * vmpp_test::gauss(rng))));
+  for (int i = 0; i < 400; ++i)
+    extra.emplace_back(Vec3(Scalar(vmpp_test::uniform(rng, 5, 6)), Scalar(vmpp_test::uniform(rng, 3, 4)),
+                            Scalar(vmpp_test::uniform(rng, 1, 2))));
+  map.insert(extra, std::vector<vmpp::Mat3<Scalar>>(extra.size(), Scalar(4e-4) * vmpp::Mat3<Scalar>::Identity()));
+  REQUIRE(map.checkInvariants().empty());
+  int converged = 0, collecting = 0, none = 0;
+  for (const Vec3& p : {Vec3(Scalar(2), Scalar(2), Scalar(0.1)), Vec3(Scalar(6.1), Scalar(1.1), Scalar(0.1)),
+                        Vec3(Scalar(5.6), Scalar(3.6), Scalar(1.6))}) {
+    const auto m = map.lookup(p);
+    converged += m && m->converged;
+    collecting += m && !m->converged;
+    none += !m;
+  }
+  REQUIRE(converged == 1);  // the map has each kind of voxel the batch may meet
+  REQUIRE(collecting == 1);
+  REQUIRE(none == 1);
+  CHECK(map.findVoxel(vmpp::VoxelKey{1000, 1000, 1000}) == vmpp::VoxelMap<Scalar>::kNoVoxel);
+  CHECK_FALSE(map.lookupVoxel(vmpp::VoxelMap<Scalar>::kNoVoxel).has_value());
+  map.prefetchVoxel(vmpp::VoxelMap<Scalar>::kNoVoxel);  // hints accept "no voxel"
+  map.prefetchPlane(vmpp::VoxelMap<Scalar>::kNoVoxel);
+
+  const PointToPlaneMatcher<Scalar> matcher(map);
+  const vmpp::PointNoiseModel<Scalar> noise;
+  Eigen::Transform<Scalar, 3, Eigen::Isometry> T = Eigen::Transform<Scalar, 3, Eigen::Isometry>::Identity();
+  T.linear() = vmpp::so3Exp<double>(Eigen::Vector3d(0.01, -0.02, 0.03)).template cast<Scalar>();
+  T.translation() = Vec3(Scalar(0.02), Scalar(-0.01), Scalar(0.01));
+  std::vector<Vec3> cloud;
+  for (int i = 0; i < 3000; ++i) {
+    Eigen::Vector3d w;
+    switch (i % 6) {
+      case 0: w = {vmpp_test::uniform(rng, 0, 4), vmpp_test::uniform(rng, 0, 4), 0.1}; break;
+      case 1: w = {0.13, vmpp_test::uniform(rng, 0, 4), vmpp_test::uniform(rng, 0, 2.5)}; break;
+      case 2: w = {vmpp_test::uniform(rng, 5, 7), vmpp_test::uniform(rng, 0, 2), 0.1}; break;
+      case 3: w = {vmpp_test::uniform(rng, 5, 6), vmpp_test::uniform(rng, 3, 4), vmpp_test::uniform(rng, 1, 2)}; break;
+      case 4: w = {vmpp_test::uniform(rng, -1, 8), vmpp_test::uniform(rng, -1, 5), vmpp_test::uniform(rng, -1, 3)}; break;
+      default: w = {vmpp_test::uniform(rng, 0, 4), 3.77, vmpp_test::uniform(rng, 0, 2.5)}; break;
+    }
+    w += 0.02 * vmpp_test::gaussVec(rng);
+    Vec3 p = T.inverse() * w.cast<Scalar>();
+    if (i % 13 == 5) p.x() = std::numeric_limits<Scalar>::quiet_NaN();
+    if (i % 17 == 3) p.y() = std::numeric_limits<Scalar>::infinity();
+    cloud.push_back(p);
+  }
+  std::vector<std::optional<vmpp::PointToPlaneResidual<Scalar>>> single;
+  int single_converged = 0, single_collecting = 0;
+  for (const Vec3& p : cloud) {
+    single.push_back(matcher.match(p, T, noise.sensorCovariance(p)));
+    if (single.back()) (single.back()->converged_plane ? single_converged : single_collecting)++;
+  }
+  CHECK(single_converged > 500);
+  CHECK(single_collecting > 50);
+  std::vector<vmpp::PointToPlaneResidual<Scalar>> batch;
+  // Every start and length around the pipeline's depth (8), and the whole cloud.
+  for (const std::size_t begin : {std::size_t(0), std::size_t(3)}) {
+    for (const std::size_t len : {0, 1, 2, 3, 4, 5, 7, 8, 9, 16, 17, 3000 - 3}) {
+      const std::size_t end = begin + len;
+      matcher.matchRange(cloud, begin, end, T, noise, batch);
+      std::size_t j = 0;
+      for (std::size_t i = begin; i < end; ++i) {
+        if (!single[i]) continue;
+        INFO("range [" << begin << ", " << end << "), point " << i);
+        REQUIRE(j < batch.size());
+        const auto& b = batch[j++];
+        const auto& s = *single[i];
+        CHECK(b.point_index == i);
+        CHECK(b.h == s.h);
+        CHECK(b.variance == s.variance);
+        CHECK(b.plane == s.plane);
+        CHECK(b.father_id == s.father_id);
+        CHECK(b.converged_plane == s.converged_plane);
+        CHECK(b.J_pose == s.J_pose);
+        CHECK(b.J_plane == s.J_plane);
+        CHECK(b.p_world == s.p_world);
+      }
+      CHECK(j == batch.size());
+    }
+  }
+}
+}  // namespace
+
+TEST_CASE("batch matching equals match() point by point on any range (float and double)", "[residual][batch]") {
+  SECTION("double") { checkBatchPipeline<double>(); }
+  SECTION("float") { checkBatchPipeline<float>(); }
+}

@@ -275,9 +275,17 @@ class VoxelMap {
     return lookup(*key);
   }
 
-  std::optional<PlaneMatch<Scalar>> lookup(const VoxelKey& key) const {
-    const std::uint32_t v = table_.find(key);
-    if (v == VoxelHashTable::kEmpty) return std::nullopt;
+  std::optional<PlaneMatch<Scalar>> lookup(const VoxelKey& key) const { return lookupVoxel(findVoxel(key)); }
+
+  /// Id of the voxel at key, or kNoVoxel. Ids are those of PlaneMatch::father_id: stable while the
+  /// map is not changed. With lookupVoxel and the prefetch hints below, a batch query finds each
+  /// voxel once and overlaps the loads of coming points with the work on the current one.
+  static constexpr std::uint32_t kNoVoxel = VoxelHashTable::kEmpty;
+  std::uint32_t findVoxel(const VoxelKey& key) const noexcept { return table_.find(key); }
+
+  /// lookup() of a voxel id from findVoxel (kNoVoxel gives no plane).
+  std::optional<PlaneMatch<Scalar>> lookupVoxel(std::uint32_t v) const {
+    if (v == kNoVoxel) return std::nullopt;
     const Voxel& vx = voxels_[v];
     if (vx.state == State::kConverged) {
       const std::uint32_t r = forest_.root(v);
@@ -288,16 +296,26 @@ class VoxelMap {
     return std::nullopt;
   }
 
-  /// Hint that lookup(key) follows soon (batch matching issues it some points ahead): starts
-  /// loading the hash slot. No effect on results.
+  /// Hints, no effect on results. prefetch(key): starts loading the key's hash slot, some points
+  /// before findVoxel(key). prefetchVoxel(v): its record and tree node, before prefetchPlane(v):
+  /// the plane lookupVoxel(v) will read (it follows the record and node, which should be loaded by
+  /// then).
   void prefetch(const VoxelKey& key) const noexcept { table_.prefetch(key); }
-  /// Second hint for the same key, a few points later: finds the voxel (its slot is loaded by now)
-  /// and starts loading its record and tree node. No effect on results.
-  void prefetchRecord(const VoxelKey& key) const noexcept {
-    const std::uint32_t v = table_.find(key);
-    if (v == VoxelHashTable::kEmpty) return;
+  void prefetchVoxel(std::uint32_t v) const noexcept {
+    if (v == kNoVoxel) return;
     detail::prefetchRead(&voxels_[v]);
     forest_.prefetch(v);
+  }
+  void prefetchPlane(std::uint32_t v) const noexcept {
+    if (v == kNoVoxel) return;
+    const Voxel& vx = voxels_[v];
+    const Payload* pl = vx.state == State::kConverged ? voxels_[forest_.root(v)].payload.get()
+                        : vx.state == State::kCollecting ? vx.payload.get() : nullptr;
+    if (!pl) return;
+    // The plane's lines, and has_plane just after it.
+    const char* end = reinterpret_cast<const char*>(&pl->has_plane);
+    for (const char* b = reinterpret_cast<const char*>(pl); b < end; b += 64) detail::prefetchRead(b);
+    detail::prefetchRead(end);
   }
 
   /// Father id (root voxel id) of the voxel holding p_world, if it is converged and planar.

@@ -104,7 +104,7 @@ class PointToPlaneMatcher {
     const Vector3 p_world = R * p_body + T_world_body.translation();
     // No key for a non-finite world point, hence for any non-finite body point or pose.
     const auto key = voxelKeyOf<Scalar>(p_world, map_->settings().voxel_size_m);
-    return key && matchPrepared(p_body, p_world, *key, R, cov_body, out, cov_pose);
+    return key && matchPrepared(p_body, p_world, *key, map_->findVoxel(*key), R, cov_body, out, cov_pose);
   }
 
   /// Batch form: residuals of every point of `cloud_body` with covariances from `noise`, appended to
@@ -128,14 +128,16 @@ class PointToPlaneMatcher {
     const Matrix3 R = T_world_body.linear();
     const Vector3 t = T_world_body.translation();
     const Scalar voxel_size = map_->settings().voxel_size_m;
-    // Points are transformed and keyed kAhead points before they are matched and their hash slot is
-    // prefetched then; kAhead/2 points before, their voxel record and tree node are. The loads then
-    // overlap the work on the points in between (measured in bench_match, BM_MatchAllVmpp: 15 %
-    // less time per point in scan order). Results are those of matchInto point by point.
-    constexpr std::size_t kAhead = 8;
+    // A pipeline of loads: kAhead points before a point is matched it is transformed and keyed and
+    // its hash slot prefetched; kAhead/2 points before, its voxel is found and its record and tree
+    // node prefetched; kAhead/4 points before, its plane. Each load then overlaps the work on the
+    // points in between (measured in bench_match, BM_MatchAllVmpp). Results are those of matchInto
+    // point by point.
+    constexpr std::size_t kAhead = 8, kFind = 4, kPlane = 2;  // distances in points
     struct Ahead {
       Vector3 p_body, p_world;
       std::optional<VoxelKey> key;
+      std::uint32_t voxel = VoxelMap<Scalar>::kNoVoxel;
     };
     Ahead ring[kAhead];
     const auto prepare = [&](std::size_t j) {
@@ -143,15 +145,25 @@ class PointToPlaneMatcher {
       a.p_body = Traits::template point<Scalar>(cloud_body, j);
       a.p_world = R * a.p_body + t;
       a.key = voxelKeyOf<Scalar>(a.p_world, voxel_size);  // empty for non-finite points (see matchInto)
+      a.voxel = VoxelMap<Scalar>::kNoVoxel;
       if (a.key) map_->prefetch(*a.key);
     };
+    const auto find = [&](std::size_t j) {
+      Ahead& a = ring[j % kAhead];
+      if (!a.key) return;
+      a.voxel = map_->findVoxel(*a.key);
+      map_->prefetchVoxel(a.voxel);
+    };
     for (std::size_t j = begin; j < end && j < begin + kAhead; ++j) prepare(j);
+    for (std::size_t j = begin; j < end && j < begin + kFind; ++j) find(j);
+    for (std::size_t j = begin; j < end && j < begin + kPlane; ++j) map_->prefetchPlane(ring[j % kAhead].voxel);
     for (std::size_t i = begin; i < end; ++i) {
       const Ahead a = ring[i % kAhead];
       if (i + kAhead < end) prepare(i + kAhead);
-      const std::size_t mid = i + kAhead / 2;
-      if (mid < end && ring[mid % kAhead].key) map_->prefetchRecord(*ring[mid % kAhead].key);
-      if (a.key && matchPrepared(a.p_body, a.p_world, *a.key, R, noise.sensorCovariance(a.p_body), r, cov_pose)) {
+      if (i + kFind < end) find(i + kFind);
+      if (i + kPlane < end) map_->prefetchPlane(ring[(i + kPlane) % kAhead].voxel);
+      if (a.key &&
+          matchPrepared(a.p_body, a.p_world, *a.key, a.voxel, R, noise.sensorCovariance(a.p_body), r, cov_pose)) {
         r.point_index = static_cast<std::uint32_t>(i);
         out.push_back(r);
       }
@@ -186,8 +198,9 @@ class PointToPlaneMatcher {
     Scalar gate2;
     Scalar cov_body_bound;  // Σ|Σ_b,ij| ≥ max over unit a of aᵀΣ_b a
   };
-  /// matchInto for a body point whose world point and voxel key are already computed.
-  bool matchPrepared(const Vector3& p_body, const Vector3& p_world, const VoxelKey& key,
+  /// matchInto for a body point whose world point, voxel key and voxel id (findVoxel) are already
+  /// computed.
+  bool matchPrepared(const Vector3& p_body, const Vector3& p_world, const VoxelKey& key, std::uint32_t voxel,
                      const Matrix3& R_world_body, const Matrix3& cov_body, Residual& out,
                      const Matrix6* cov_pose) const {
     const Scalar cov_abs_sum = absSum(cov_body);
@@ -197,7 +210,7 @@ class PointToPlaneMatcher {
     const Query q{p_body, R_world_body, p_world, cov_body, cov_pose, settings_.gate_sigma * settings_.gate_sigma,
                   cov_abs_sum};
     Best best;
-    consider(q, key, best, out);
+    consider(q, voxel, best, out);
     if (!best.found && settings_.search_neighbours) considerNeighbours(q, key, best, out);
     return best.found;
   }
@@ -209,10 +222,10 @@ class PointToPlaneMatcher {
     Scalar gate_var = Scalar(0);
   };
 
-  /// Tests the plane of voxel k; writes the residual into out when it passes the gate and is more
-  /// likely than the best so far.
-  void consider(const Query& q, const VoxelKey& k, Best& best, Residual& out) const {
-    const auto m = map_->lookup(k);
+  /// Tests the plane of voxel id v (or none for kNoVoxel); writes the residual into out when it
+  /// passes the gate and is more likely than the best so far.
+  void consider(const Query& q, std::uint32_t v, Best& best, Residual& out) const {
+    const auto m = map_->lookupVoxel(v);
     if (!m || (!m->converged && !settings_.use_unconverged_planes)) return;
     // Value and variance first, in locals; the residual is written only for a candidate the gate
     // keeps and that beats the best so far.
@@ -293,9 +306,9 @@ class PointToPlaneMatcher {
       return std::abs(static_cast<std::int64_t>(c) + s) <= kMaxVoxelKeyComponent;
     };
     const std::int32_t sx = step(0), sy = step(1), sz = step(2);
-    if (inRange(k.x, sx)) consider(q, k.offset(sx, 0, 0), best, out);
-    if (inRange(k.y, sy)) consider(q, k.offset(0, sy, 0), best, out);
-    if (inRange(k.z, sz)) consider(q, k.offset(0, 0, sz), best, out);
+    if (inRange(k.x, sx)) consider(q, map_->findVoxel(k.offset(sx, 0, 0)), best, out);
+    if (inRange(k.y, sy)) consider(q, map_->findVoxel(k.offset(0, sy, 0)), best, out);
+    if (inRange(k.z, sz)) consider(q, map_->findVoxel(k.offset(0, 0, sz)), best, out);
   }
 
   const VoxelMap<Scalar>* map_;
