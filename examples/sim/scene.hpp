@@ -112,15 +112,21 @@ struct Scene {
       const double t = -o.z() / d.z();
       return t > t_min && t < t_max ? t : t_max;
     }
-    // March in steps bounded by the height field's slope, then bisect.
+    // March in steps bounded by the height field's slope, then bisect. The ray (d.z < 0) is above
+    // every ground point (|height| ≤ A) until t_above, so the march starts at its last step before
+    // that: the same steps from there on, without evaluating the ones above the ground (most rays
+    // of a scan never come down to it within range).
     const double step = 0.25;
-    double ta = t_min, fa = f(ta);
-    if (fa <= 0) return t_max;
-    for (double tb = t_min + step; ta < t_max; tb += step) {
+    const double t_above = (o.z() - std::abs(ground.amplitude_m)) / -d.z();
+    if (t_above >= t_max) return t_max;
+    const double skipped = t_above > t_min ? std::floor((t_above - t_min) / step) : 0.0;
+    double ta = t_min + skipped * step, fa = f(ta);
+    if (fa <= 0) return ta == t_min ? t_max : ta;
+    for (double tb = ta + step; ta < t_max; tb += step) {
       tb = std::min(tb, t_max);
       const double fb = f(tb);
       if (fb <= 0) {
-        for (int k = 0; k < 40; ++k) {
+        while (tb - ta > 1e-6) {  // to a micrometre, far below any LiDAR's noise
           const double tm = (ta + tb) / 2;
           (f(tm) > 0 ? ta : tb) = tm;
         }
