@@ -6,7 +6,9 @@
 // the coarse-to-fine front end from the identity ends 1.30 cm and 0.16° from it. The translation
 // meets issue 4's < 2 cm; the rotation is not within its 0.1°, and neither are independent
 // registrations of this pair (nanoflann ICP 0.18–0.23°, point-to-plane ICP 0.20°, GICP 0.17–0.45°
-// depending on the grid), so the tests assert the translation and report the rotation.
+// depending on the grid), so the tests assert the translation and report the rotation. The offset
+// does not depend on the map: 0.25 / 0.5 / 1 m voxels, merging on or off, and the map built from
+// either scan give 0.16-0.26 deg, 0.15-0.20 deg of it about x.
 #include <catch2/catch.hpp>
 
 #include <cstdlib>
