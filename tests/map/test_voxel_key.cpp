@@ -54,6 +54,15 @@ TEST_CASE("voxel keys reject non-finite and out-of-range coordinates", "[voxel_k
   CHECK_FALSE(voxelKeyOf<double>(Eigen::Vector3d(1.2e9, 0, 0), 0.5).has_value());  // 2.4e9 > int32 range
   CHECK(voxelKeyOf<double>(Eigen::Vector3d(1.0e9, 0, 0), 0.5).has_value());         // 2.0e9 fits
   CHECK_FALSE(voxelKeyOf<float>(Eigen::Vector3f(0, 0, 1e30f), 0.5f).has_value());
+  // The limits themselves: floor(p / size) within ±kMaxVoxelKeyComponent, on both sides.
+  const double lim = vmpp::kMaxVoxelKeyComponent;
+  const auto x = [](double v) { return voxelKeyOf<double>(Eigen::Vector3d(v, 0, 0), 1.0); };
+  REQUIRE(x(lim + 0.5).has_value());
+  CHECK(x(lim + 0.5)->x == vmpp::kMaxVoxelKeyComponent);
+  CHECK_FALSE(x(lim + 1.0).has_value());
+  REQUIRE(x(-lim).has_value());
+  CHECK(x(-lim)->x == -vmpp::kMaxVoxelKeyComponent);
+  CHECK_FALSE(x(-lim - 0.5).has_value());
 }
 
 TEST_CASE("VoxelKeyHash spreads a dense block of keys without collisions", "[voxel_key]") {
