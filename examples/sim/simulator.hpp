@@ -89,9 +89,10 @@ class Simulator {
     std::normal_distribution<double> nr(0, s_.range_stddev_m), nb(0, s_.bearing_stddev_rad);
     std::vector<int> boxes, cyls;
     spec_.scene.cull(traj_.pose(out.t_start).translation(), s_.max_range_m + 5, boxes, cyls);
-    const auto shoot = [&](double dt, const Eigen::Vector3d& dir_lidar) {
+    // The LiDAR's pose at a firing time (the spinning LiDAR's beams of one azimuth share it).
+    const auto poseAt = [&](double dt) -> Eigen::Isometry3d { return traj_.pose(out.t_start + dt) * s_.T_body_lidar; };
+    const auto shoot = [&](double dt, const Eigen::Isometry3d& T_wl, const Eigen::Vector3d& dir_lidar) {
       const double t = out.t_start + dt;
-      const Eigen::Isometry3d T_wl = traj_.pose(t) * s_.T_body_lidar;
       const double r = spec_.scene.cast(T_wl.translation(), T_wl.linear() * dir_lidar, s_.min_range_m, s_.max_range_m,
                                         t, boxes, cyls);
       if (!(r < s_.max_range_m)) return;
@@ -103,13 +104,17 @@ class Simulator {
     };
     if (s_.lidar == LidarType::kSpinning) {
       const int beams = 32, azimuths = 1024;
+      double cos_el[beams], sin_el[beams];
+      for (int b = 0; b < beams; ++b) {
+        const double el = (-25.0 + 40.0 * b / (beams - 1)) * kPi / 180.0;
+        cos_el[b] = std::cos(el);
+        sin_el[b] = std::sin(el);
+      }
       for (int a = 0; a < azimuths; ++a) {
         const double dt = s_.scan_period_s * a / azimuths;
-        const double az = 2 * kPi * a / azimuths;
-        for (int b = 0; b < beams; ++b) {
-          const double el = (-25.0 + 40.0 * b / (beams - 1)) * kPi / 180.0;
-          shoot(dt, Eigen::Vector3d(std::cos(el) * std::cos(az), std::cos(el) * std::sin(az), std::sin(el)));
-        }
+        const double az = 2 * kPi * a / azimuths, cos_az = std::cos(az), sin_az = std::sin(az);
+        const Eigen::Isometry3d T_wl = poseAt(dt);
+        for (int b = 0; b < beams; ++b) shoot(dt, T_wl, Eigen::Vector3d(cos_el[b] * cos_az, cos_el[b] * sin_az, sin_el[b]));
       }
     } else {
       const int n = 20000;
@@ -119,7 +124,7 @@ class Simulator {
         const double t = out.t_start + dt;
         const double ay = half_fov * 0.5 * (std::cos(w1 * t) + std::cos(w2 * t));
         const double az = half_fov * 0.5 * (std::sin(w1 * t) + std::sin(w2 * t));
-        shoot(dt, Eigen::Vector3d(1.0, std::tan(ay), std::tan(az)).normalized());
+        shoot(dt, poseAt(dt), Eigen::Vector3d(1.0, std::tan(ay), std::tan(az)).normalized());
       }
     }
     return out;
