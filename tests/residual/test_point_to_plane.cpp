@@ -370,6 +370,23 @@ void checkBatchPipeline() {
   REQUIRE(none == 1);
   CHECK(map.findVoxel(vmpp::VoxelKey{1000, 1000, 1000}) == vmpp::VoxelMap<Scalar>::kNoVoxel);
   CHECK_FALSE(map.lookupVoxel(vmpp::VoxelMap<Scalar>::kNoVoxel).has_value());
+  const auto voxels = static_cast<std::uint32_t>(map.stats().voxels);
+  CHECK_FALSE(map.lookupVoxel(voxels).has_value());  // an id the map does not hold
+  map.prefetchVoxel(voxels + 7);
+  map.prefetchPlane(voxels + 7);
+  for (const Vec3& p : {Vec3(Scalar(2), Scalar(2), Scalar(0.1)), Vec3(Scalar(6.1), Scalar(1.1), Scalar(0.1)),
+                        Vec3(Scalar(5.6), Scalar(3.6), Scalar(1.6))}) {
+    const auto key = vmpp::voxelKeyOf<Scalar>(p, map.settings().voxel_size_m);
+    REQUIRE(key);
+    const std::uint32_t id = map.findVoxel(*key);
+    REQUIRE(id < voxels);  // every probe lies in a voxel of the map
+    const auto by_id = map.lookupVoxel(id), by_point = map.lookup(p);
+    REQUIRE(by_id.has_value() == by_point.has_value());
+    if (by_id) {
+      CHECK(by_id->plane == by_point->plane);
+      CHECK(by_id->father_id == by_point->father_id);
+    }
+  }
   map.prefetchVoxel(vmpp::VoxelMap<Scalar>::kNoVoxel);  // hints accept "no voxel"
   map.prefetchPlane(vmpp::VoxelMap<Scalar>::kNoVoxel);
 

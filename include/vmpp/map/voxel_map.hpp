@@ -283,9 +283,9 @@ class VoxelMap {
   static constexpr std::uint32_t kNoVoxel = VoxelHashTable::kEmpty;
   std::uint32_t findVoxel(const VoxelKey& key) const noexcept { return table_.find(key); }
 
-  /// lookup() of a voxel id from findVoxel (kNoVoxel gives no plane).
+  /// lookup() of a voxel id from findVoxel; kNoVoxel, or any id the map does not hold, gives no plane.
   std::optional<PlaneMatch<Scalar>> lookupVoxel(std::uint32_t v) const {
-    if (v == kNoVoxel) return std::nullopt;
+    if (v >= voxels_.size()) return std::nullopt;  // also kNoVoxel
     const Voxel& vx = voxels_[v];
     if (vx.state == State::kConverged) {
       const std::uint32_t r = forest_.root(v);
@@ -302,12 +302,12 @@ class VoxelMap {
   /// then).
   void prefetch(const VoxelKey& key) const noexcept { table_.prefetch(key); }
   void prefetchVoxel(std::uint32_t v) const noexcept {
-    if (v == kNoVoxel) return;
+    if (v >= voxels_.size()) return;
     detail::prefetchRead(&voxels_[v]);
     forest_.prefetch(v);
   }
   void prefetchPlane(std::uint32_t v) const noexcept {
-    if (v == kNoVoxel) return;
+    if (v >= voxels_.size()) return;
     const Voxel& vx = voxels_[v];
     const Payload* pl = vx.state == State::kConverged ? voxels_[forest_.root(v)].payload.get()
                         : vx.state == State::kCollecting ? vx.payload.get() : nullptr;

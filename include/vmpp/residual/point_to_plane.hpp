@@ -129,10 +129,11 @@ class PointToPlaneMatcher {
     const Vector3 t = T_world_body.translation();
     const Scalar voxel_size = map_->settings().voxel_size_m;
     // A pipeline of loads: kAhead points before a point is matched it is transformed and keyed and
-    // its hash slot prefetched; kAhead/2 points before, its voxel is found and its record and tree
-    // node prefetched; kAhead/4 points before, its plane. Each load then overlaps the work on the
-    // points in between (measured in bench_match, BM_MatchAllVmpp). Results are those of matchInto
-    // point by point.
+    // its hash slot prefetched; kFind points before, its voxel is found and its record and tree node
+    // prefetched; kPlane points before, its plane. Each load then overlaps the work on the points in
+    // between (bench_match, BM_MatchAllVmpp: the plane stage took 10 % off in scan order, 20 % in
+    // random order; longer distances measured slower). Results are those of matchInto point by
+    // point.
     constexpr std::size_t kAhead = 8, kFind = 4, kPlane = 2;  // distances in points
     struct Ahead {
       Vector3 p_body, p_world;
