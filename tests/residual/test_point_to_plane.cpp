@@ -357,38 +357,31 @@ void checkBatchPipeline() {
                             Scalar(vmpp_test::uniform(rng, 1, 2))));
   map.insert(extra, std::vector<vmpp::Mat3<Scalar>>(extra.size(), Scalar(4e-4) * vmpp::Mat3<Scalar>::Identity()));
   REQUIRE(map.checkInvariants().empty());
-  int converged = 0, collecting = 0, none = 0;
-  for (const Vec3& p : {Vec3(Scalar(2), Scalar(2), Scalar(0.1)), Vec3(Scalar(6.1), Scalar(1.1), Scalar(0.1)),
-                        Vec3(Scalar(5.6), Scalar(3.6), Scalar(1.6))}) {
-    const auto m = map.lookup(p);
-    converged += m && m->converged;
-    collecting += m && !m->converged;
-    none += !m;
-  }
-  REQUIRE(converged == 1);  // the map has each kind of voxel the batch may meet
-  REQUIRE(collecting == 1);
-  REQUIRE(none == 1);
-  CHECK(map.findVoxel(vmpp::VoxelKey{1000, 1000, 1000}) == vmpp::VoxelMap<Scalar>::kNoVoxel);
-  CHECK_FALSE(map.lookupVoxel(vmpp::VoxelMap<Scalar>::kNoVoxel).has_value());
+  // One probe in each kind of voxel the batch may meet, found by id as the batch finds them.
   const auto voxels = static_cast<std::uint32_t>(map.stats().voxels);
-  CHECK_FALSE(map.lookupVoxel(voxels).has_value());  // an id the map does not hold
-  map.prefetchVoxel(voxels + 7);
-  map.prefetchPlane(voxels + 7);
+  int converged = 0, collecting = 0, none = 0;
   for (const Vec3& p : {Vec3(Scalar(2), Scalar(2), Scalar(0.1)), Vec3(Scalar(6.1), Scalar(1.1), Scalar(0.1)),
                         Vec3(Scalar(5.6), Scalar(3.6), Scalar(1.6))}) {
     const auto key = vmpp::voxelKeyOf<Scalar>(p, map.settings().voxel_size_m);
     REQUIRE(key);
     const std::uint32_t id = map.findVoxel(*key);
     REQUIRE(id < voxels);  // every probe lies in a voxel of the map
-    const auto by_id = map.lookupVoxel(id), by_point = map.lookup(p);
-    REQUIRE(by_id.has_value() == by_point.has_value());
-    if (by_id) {
-      CHECK(by_id->plane == by_point->plane);
-      CHECK(by_id->father_id == by_point->father_id);
-    }
+    const auto m = map.lookupVoxel(id);
+    converged += m && m->converged;
+    collecting += m && !m->converged;
+    none += !m;
   }
-  map.prefetchVoxel(vmpp::VoxelMap<Scalar>::kNoVoxel);  // hints accept "no voxel"
-  map.prefetchPlane(vmpp::VoxelMap<Scalar>::kNoVoxel);
+  REQUIRE(converged == 1);
+  REQUIRE(collecting == 1);
+  REQUIRE(none == 1);
+  // Ids the map does not hold: no voxel, no plane, and the hints accept them.
+  CHECK(map.findVoxel(vmpp::VoxelKey{1000, 1000, 1000}) == vmpp::VoxelMap<Scalar>::kNoVoxel);
+  CHECK_FALSE(map.lookupVoxel(vmpp::VoxelMap<Scalar>::kNoVoxel).has_value());
+  CHECK_FALSE(map.lookupVoxel(voxels).has_value());
+  for (const std::uint32_t id : {vmpp::VoxelMap<Scalar>::kNoVoxel, voxels + 7}) {
+    map.prefetchVoxel(id);
+    map.prefetchPlane(id);
+  }
 
   const PointToPlaneMatcher<Scalar> matcher(map);
   const vmpp::PointNoiseModel<Scalar> noise;

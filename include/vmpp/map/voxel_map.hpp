@@ -286,14 +286,9 @@ class VoxelMap {
   /// lookup() of a voxel id from findVoxel; kNoVoxel, or any id the map does not hold, gives no plane.
   std::optional<PlaneMatch<Scalar>> lookupVoxel(std::uint32_t v) const {
     if (v >= voxels_.size()) return std::nullopt;  // also kNoVoxel
-    const Voxel& vx = voxels_[v];
-    if (vx.state == State::kConverged) {
-      const std::uint32_t r = forest_.root(v);
-      return PlaneMatch<Scalar>{&voxels_[r].payload->plane, r, true};
-    }
-    if (vx.state == State::kCollecting && vx.payload && vx.payload->has_plane)
-      return PlaneMatch<Scalar>{&vx.payload->plane, v, false};
-    return std::nullopt;
+    const MatchRecord m = matchRecord(v);
+    if (!m.payload || !(m.converged || m.payload->has_plane)) return std::nullopt;
+    return PlaneMatch<Scalar>{&m.payload->plane, m.id, m.converged};
   }
 
   /// Hints, no effect on results. prefetch(key): starts loading the key's hash slot, some points
@@ -308,9 +303,7 @@ class VoxelMap {
   }
   void prefetchPlane(std::uint32_t v) const noexcept {
     if (v >= voxels_.size()) return;
-    const Voxel& vx = voxels_[v];
-    const Payload* pl = vx.state == State::kConverged ? voxels_[forest_.root(v)].payload.get()
-                        : vx.state == State::kCollecting ? vx.payload.get() : nullptr;
+    const Payload* pl = matchRecord(v).payload;
     if (!pl) return;
     // The plane's lines, and has_plane just after it.
     const char* end = reinterpret_cast<const char*>(&pl->has_plane);
@@ -838,10 +831,25 @@ class VoxelMap {
   /// The plane voxel v is matched against: its father's when converged, its own fit while it
   /// collects, none otherwise.
   const Plane<Scalar>* ownPlane(std::uint32_t v) const {
+    const auto m = lookupVoxel(v);
+    return m ? m->plane : nullptr;
+  }
+
+  /// The record voxel v is matched against and its voxel id: the father's when v is converged, its
+  /// own while it collects (whether or not it has a plane yet), none when it is non-planar. The one
+  /// place of that rule, for lookupVoxel and prefetchPlane (which must not wait for has_plane).
+  struct MatchRecord {
+    const Payload* payload;
+    std::uint32_t id;
+    bool converged;
+  };
+  MatchRecord matchRecord(std::uint32_t v) const noexcept {
     const Voxel& vx = voxels_[v];
-    if (vx.state == State::kConverged) return &voxels_[forest_.root(v)].payload->plane;
-    if (vx.state == State::kCollecting && vx.payload->has_plane) return &vx.payload->plane;
-    return nullptr;
+    if (vx.state == State::kConverged) {
+      const std::uint32_t r = forest_.root(v);
+      return {voxels_[r].payload.get(), r, true};
+    }
+    return {vx.state == State::kCollecting ? vx.payload.get() : nullptr, v, false};
   }
 
   /// Change detection (VoxelMapSettings::change_hits): returns true when voxel v was re-opened.
