@@ -1,5 +1,6 @@
 // PlaneForest: randomised operation sequences against a naive disjoint-set; depth ≤ 2 after every
 // operation, kid counts right, member lists complete.
+#include <algorithm>
 #include <catch2/catch.hpp>
 
 #include <map>
@@ -90,7 +91,19 @@ TEST_CASE("plane forest matches a naive disjoint-set over 1e5 random operations"
       const auto kids_a = forest.kidCount(forest.root(a)), kids_b = forest.kidCount(forest.root(b));
       const bool joined = forest.root(a) == forest.root(b);
       const auto expected_winner = kids_b > kids_a ? forest.root(b) : forest.root(a);
-      const auto winner = forest.unite(a, b);
+      // The nodes whose root this union changes: the other tree's, reported once each by unite.
+      std::vector<std::uint32_t> expected_moved, moved;
+      if (!joined) {
+        const auto loser = expected_winner == forest.root(a) ? forest.root(b) : forest.root(a);
+        forest.forEachMember(loser, [&](std::uint32_t m) { expected_moved.push_back(m); });
+      }
+      const auto winner = forest.unite(a, b, [&](std::uint32_t m) {
+        if (forest.root(m) != expected_winner) err = "a reported node is not yet re-pointed";
+        moved.push_back(m);
+      });
+      std::sort(expected_moved.begin(), expected_moved.end());
+      std::sort(moved.begin(), moved.end());
+      if (moved != expected_moved) err = "unite reported other nodes than those it re-pointed";
       naive.unite(a, b);
       ++unions;
       if (!joined && forest.kidCount(winner) != kids_a + kids_b + 1u) err = "kid counts do not add up";

@@ -180,27 +180,43 @@ TEST_CASE("evicting a father's root voxel keeps the father plane for its remaini
 }
 
 TEST_CASE("randomised inserts and evictions keep every invariant", "[voxel_map][eviction][invariants]") {
-  auto rng = vmpp_test::makeRng(104);
-  vmpp::VoxelMapSettings<double> st;
-  st.max_voxels = 3000;
-  vmpp::VoxelMapd map(st);
-  for (int op = 0; op < 300; ++op) {
-    const int kind = static_cast<int>(vmpp_test::uniform(rng, 0, 10));
-    if (kind < 7) {
-      const Eigen::Vector3d o(vmpp_test::uniform(rng, -30, 30), vmpp_test::uniform(rng, -30, 30), 0);
-      insertCloud(map, roomScene<double>(rng, o, 400));
-    } else if (kind < 9) {
-      const Eigen::Vector3d c(vmpp_test::uniform(rng, -30, 30), vmpp_test::uniform(rng, -30, 30), 0);
-      map.evictOutside(c, vmpp_test::uniform(rng, 5, 40));
-    } else {
-      map.evictLeastRecentlyHit(static_cast<std::size_t>(vmpp_test::uniform(rng, 0, 500)));
+  // Without and with change detection: rooms at random places overlap, so with it converged voxels
+  // are re-opened (their trees split, fathers hand over their record) between merges and evictions.
+  for (const std::uint32_t hits : {0u, 3u}) {
+    auto rng = vmpp_test::makeRng(104);
+    vmpp::VoxelMapSettings<double> st;
+    st.max_voxels = 3000;
+    st.change_hits = hits;
+    vmpp::VoxelMapd map(st);
+    std::size_t reopened = 0, merges = 0, evicted = 0;
+    for (int op = 0; op < 200; ++op) {
+      const int kind = static_cast<int>(vmpp_test::uniform(rng, 0, 10));
+      if (kind < 7) {
+        // Dense enough that voxels converge within a few rooms, close enough that rooms overlap.
+        const Eigen::Vector3d o(vmpp_test::uniform(rng, -12, 12), vmpp_test::uniform(rng, -12, 12), 0);
+        const auto c = roomScene<double>(rng, o, 2000);
+        const auto r = map.insert(c.p, c.cov);
+        reopened += r.reopened;
+        merges += r.merges;
+        evicted += r.evicted_voxels;
+      } else if (kind < 9) {
+        const Eigen::Vector3d c(vmpp_test::uniform(rng, -30, 30), vmpp_test::uniform(rng, -30, 30), 0);
+        evicted += map.evictOutside(c, vmpp_test::uniform(rng, 5, 40)).evicted_voxels;
+      } else {
+        evicted += map.evictLeastRecentlyHit(static_cast<std::size_t>(vmpp_test::uniform(rng, 0, 500))).evicted_voxels;
+      }
+      const std::string bad = map.checkInvariants();
+      INFO("change_hits " << hits << ", operation " << op << " kind " << kind);
+      REQUIRE(bad.empty());
+      REQUIRE(map.stats().voxels <= st.max_voxels);
     }
-    const std::string bad = map.checkInvariants();
-    INFO("operation " << op << " kind " << kind);
-    REQUIRE(bad.empty());
-    REQUIRE(map.stats().voxels <= st.max_voxels);
+    INFO("change_hits " << hits << ": " << merges << " merges, " << reopened << " re-opened, " << evicted << " evicted");
+    CHECK(merges > 1000);
+    CHECK(evicted > 10000);
+    if (hits == 0) CHECK(reopened == 0);
+    else CHECK(reopened > 50);
+    CHECK_THROWS_WITH(map.evictOutside(Eigen::Vector3d(0, 0, std::nan("")), 1.0), Catch::Contains("finite"));
   }
-  CHECK_THROWS_WITH(map.evictOutside(Eigen::Vector3d(0, 0, std::nan("")), 1.0), Catch::Contains("finite"));
 }
 
 TEST_CASE("soak: 1e7 points over a 2.5 km drive stay under the memory bound", "[voxel_map][eviction][soak]") {

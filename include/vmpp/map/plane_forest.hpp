@@ -38,8 +38,6 @@ class PlaneForest {
 
   /// Root (father) of `id`: one array read. Precondition: contains(id).
   NodeId root(NodeId id) const noexcept { return nodes_[id].parent; }
-  /// Hint that root(id) follows soon: starts loading the node. No effect on results.
-  void prefetch(NodeId id) const noexcept { detail::prefetchRead(&nodes_[id]); }
   bool isRoot(NodeId id) const noexcept { return nodes_[id].parent == id; }
   /// Number of non-root members of the tree rooted at `root_id` (precondition: isRoot(root_id)).
   std::uint32_t kidCount(NodeId root_id) const noexcept { return nodes_[root_id].kids; }
@@ -47,11 +45,21 @@ class PlaneForest {
   /// Joins the trees of a and b; returns the root of the joined tree (the root with more kids wins;
   /// on a tie, the root of a). Returns the common root when they are already joined.
   NodeId unite(NodeId a, NodeId b) {
+    return unite(a, b, [](NodeId) {});
+  }
+
+  /// unite(a, b) that calls moved(node) for every node whose root changed (the absorbed tree, its
+  /// old root first), after that node was re-pointed: for state cached per node by the caller.
+  template <typename F>
+  NodeId unite(NodeId a, NodeId b, F&& moved) {
     NodeId ra = root(a), rb = root(b);
     if (ra == rb) return ra;
     if (nodes_[rb].kids > nodes_[ra].kids) std::swap(ra, rb);
     // Re-point every node of rb's tree (rb first, then its list) to ra, then splice the lists.
-    for (NodeId n = rb; n != kInvalid; n = nodes_[n].next) nodes_[n].parent = ra;
+    for (NodeId n = rb; n != kInvalid; n = nodes_[n].next) {
+      nodes_[n].parent = ra;
+      moved(n);
+    }
     nodes_[nodes_[ra].tail].next = rb;
     nodes_[ra].tail = nodes_[rb].tail;
     nodes_[ra].kids += nodes_[rb].kids + 1;

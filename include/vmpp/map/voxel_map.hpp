@@ -211,6 +211,7 @@ class VoxelMap {
     coplanarity_chi2_ = static_cast<Scalar>(chiSquareQuantile(settings_.coplanarity_confidence, 3));
     if (settings_.max_voxels > 0) {
       voxels_.reserve(settings_.max_voxels);
+      payloads_.reserve(settings_.max_voxels);
       forest_.reserve(settings_.max_voxels);
       table_.reserve(settings_.max_voxels);
       newly_converged_.reserve(settings_.max_voxels);
@@ -287,28 +288,24 @@ class VoxelMap {
   std::optional<PlaneMatch<Scalar>> lookupVoxel(std::uint32_t v) const {
     if (v >= voxels_.size()) return std::nullopt;  // also kNoVoxel
     const MatchRecord m = matchRecord(v);
-    if (!m.payload || !(m.converged || m.payload->has_plane)) return std::nullopt;
+    if (!m.payload) return std::nullopt;
     return PlaneMatch<Scalar>{&m.payload->plane, m.id, m.converged};
   }
 
   /// Hints, no effect on results. prefetch(key): starts loading the key's hash slot, some points
-  /// before findVoxel(key). prefetchVoxel(v): its record and tree node, before prefetchPlane(v):
-  /// the plane lookupVoxel(v) will read (it follows the record and node, which should be loaded by
-  /// then).
+  /// before findVoxel(key). prefetchVoxel(v): its record, before prefetchPlane(v): the plane
+  /// lookupVoxel(v) will read (it follows the record, which should be loaded by then).
   void prefetch(const VoxelKey& key) const noexcept { table_.prefetch(key); }
   void prefetchVoxel(std::uint32_t v) const noexcept {
     if (v >= voxels_.size()) return;
     detail::prefetchRead(&voxels_[v]);
-    forest_.prefetch(v);
   }
   void prefetchPlane(std::uint32_t v) const noexcept {
     if (v >= voxels_.size()) return;
     const Payload* pl = matchRecord(v).payload;
     if (!pl) return;
-    // The plane's lines, and has_plane just after it.
-    const char* end = reinterpret_cast<const char*>(&pl->has_plane);
-    for (const char* b = reinterpret_cast<const char*>(pl); b < end; b += 64) detail::prefetchRead(b);
-    detail::prefetchRead(end);
+    const char* b = reinterpret_cast<const char*>(&pl->plane);
+    for (const char* end = b + sizeof(Plane<Scalar>); b < end; b += 64) detail::prefetchRead(b);
   }
 
   /// Father id (root voxel id) of the voxel holding p_world, if it is converged and planar.
@@ -324,10 +321,11 @@ class VoxelMap {
     std::size_t payload_bytes = 0;
     for (std::uint32_t v = 0; v < voxels_.size(); ++v) {
       const Voxel& vx = voxels_[v];
-      if (vx.payload) {
+      const Payload* pl = payloads_[v].get();
+      if (pl) {
         payload_bytes += sizeof(Payload);
         ++s.plane_records;
-        s.points_held += static_cast<std::size_t>(vx.payload->acc.size());
+        s.points_held += static_cast<std::size_t>(pl->acc.size());
       }
       if (vx.state == State::kConverged) {
         ++s.converged;
@@ -335,10 +333,11 @@ class VoxelMap {
         if (forest_.isRoot(v)) ++s.fathers; else ++s.kids;
       } else if (vx.state == State::kCollecting) {
         ++s.collecting;
-        if (vx.payload && vx.payload->has_plane) ++s.planar_voxels;
+        if (pl && pl->has_plane) ++s.planar_voxels;
       }
     }
-    s.bytes_held = table_.bytesHeld() + voxels_.capacity() * sizeof(Voxel) + forest_.bytesHeld() + payload_bytes +
+    s.bytes_held = table_.bytesHeld() + voxels_.capacity() * sizeof(Voxel) +
+                   payloads_.capacity() * sizeof(std::unique_ptr<Payload>) + forest_.bytesHeld() + payload_bytes +
                    newly_converged_.capacity() * sizeof(std::uint32_t);
     return s;
   }
@@ -348,7 +347,7 @@ class VoxelMap {
   void forEachFather(F&& f) const {
     for (std::uint32_t v = 0; v < voxels_.size(); ++v)
       if (voxels_[v].state == State::kConverged && forest_.isRoot(v))
-        f(v, static_cast<const Plane<Scalar>&>(voxels_[v].payload->plane), forest_.kidCount(v));
+        f(v, static_cast<const Plane<Scalar>&>(payloads_[v]->plane), forest_.kidCount(v));
   }
 
   /// Calls f(voxel_id, key, father_id) for every converged planar voxel.
@@ -365,7 +364,7 @@ class VoxelMap {
   std::size_t memoryBoundBytes() const noexcept {
     const std::size_t n = settings_.max_voxels;
     if (n == 0) return 0;
-    return table_.bytesHeld() + n * (sizeof(Voxel) + sizeof(Payload) + sizeof(std::uint32_t)) + forest_.bytesHeld();
+    return table_.bytesHeld() + n * (sizeof(Voxel) + sizeof(std::unique_ptr<Payload>) + sizeof(Payload) + sizeof(std::uint32_t)) + forest_.bytesHeld();
   }
 
   /// Evicts every voxel whose centre is farther than radius_m from centre_world (e.g. the sensor).
@@ -426,9 +425,12 @@ class VoxelMap {
                                                   std::to_string(voxels_.size()) + " voxels";
     if (table_.size() != voxels_.size()) return "table has " + std::to_string(table_.size()) + " keys for " +
                                                  std::to_string(voxels_.size()) + " voxels";
+    if (payloads_.size() != voxels_.size()) return "payload slots for " + std::to_string(payloads_.size()) + " of " +
+                                                    std::to_string(voxels_.size()) + " voxels";
     std::vector<std::uint32_t> kids(voxels_.size(), 0);
     for (std::uint32_t v = 0; v < voxels_.size(); ++v) {
       const Voxel& vx = voxels_[v];
+      const Payload* pl = payloads_[v].get();
       const std::string id = "voxel " + std::to_string(v) + ": ";
       if (table_.find(vx.key) != v) return id + "the table does not map its key to it";
       const std::uint32_t r = forest_.root(v);
@@ -438,23 +440,28 @@ class VoxelMap {
       switch (vx.state) {
         case State::kCollecting:
           if (r != v) return id + "collecting but in a tree";
-          if (!vx.payload) return id + "collecting without a plane record";
+          if (!pl) return id + "collecting without a plane record";
           break;
         case State::kNonPlanar:
           if (r != v) return id + "non-planar but in a tree";
-          if (vx.payload) return id + "non-planar with a plane record";
+          if (pl) return id + "non-planar with a plane record";
           break;
         case State::kConverged:
           if (voxels_[r].state != State::kConverged) return id + "converged with a root that is not";
-          if (r == v && !vx.payload) return id + "father without a plane record";
-          if (r != v && vx.payload) return id + "kid holding a plane record";
-          if (r == v && !vx.payload->has_plane) return id + "father without a plane";
+          if (r == v && !pl) return id + "father without a plane record";
+          if (r != v && pl) return id + "kid holding a plane record";
+          if (r == v && !pl->has_plane) return id + "father without a plane";
           break;
         default:
           return id + "invalid state";
       }
-      if (vx.payload && (!vx.payload->plane.params().allFinite() || !vx.payload->plane.covariance().allFinite()))
+      if (pl && (!pl->plane.params().allFinite() || !pl->plane.covariance().allFinite()))
         return id + "plane not finite";
+      // The cached match record (Voxel::match, match_id) against the rule it caches.
+      const std::uint32_t match_id = vx.state == State::kConverged ? r : v;
+      const bool matchable = vx.state == State::kConverged || (pl && pl->has_plane);
+      const Payload* match = matchable ? payloads_[match_id].get() : nullptr;
+      if (vx.match_id != match_id || vx.match != match) return id + "stale cached match record";
     }
     for (std::uint32_t v = 0; v < voxels_.size(); ++v)
       if (forest_.isRoot(v) && forest_.kidCount(v) != kids[v])
@@ -505,9 +512,9 @@ class VoxelMap {
       w.put(static_cast<std::uint8_t>(vx.state));
       w.put(vx.change_score);
       w.put(forest_.root(v));
-      w.put(static_cast<std::uint8_t>(vx.payload ? 1 : 0));
-      if (!vx.payload) continue;
-      const Payload& pl = *vx.payload;
+      w.put(static_cast<std::uint8_t>(payloads_[v] ? 1 : 0));
+      if (!payloads_[v]) continue;
+      const Payload& pl = *payloads_[v];
       w.put(static_cast<std::uint8_t>(pl.has_plane));
       w.put(static_cast<std::uint8_t>(pl.reliable));
       w.put(static_cast<std::uint8_t>(pl.plane.mainAxis()));
@@ -593,8 +600,10 @@ class VoxelMap {
     if (st.max_voxels > 0 && n > st.max_voxels) throw std::runtime_error(what + ": more voxels than max_voxels");
     std::vector<std::uint32_t> roots(static_cast<std::size_t>(n));
     map.voxels_.reserve(static_cast<std::size_t>(n));
+    map.payloads_.reserve(static_cast<std::size_t>(n));
     for (std::size_t v = 0; v < n; ++v) {
       Voxel vx;
+      std::unique_ptr<Payload> payload;
       vx.key.x = r.get<std::int32_t>();
       vx.key.y = r.get<std::int32_t>();
       vx.key.z = r.get<std::int32_t>();
@@ -627,11 +636,12 @@ class VoxelMap {
         auto acc = PlaneAccumulator<Scalar>::fromRawState(raw);
         if (!acc) throw std::runtime_error(id + "invalid moments");
         pl->acc = *acc;
-        vx.payload = std::move(pl);
+        payload = std::move(pl);
       }
       if (map.table_.find(vx.key) != VoxelHashTable::kEmpty) throw std::runtime_error(id + "duplicate key");
       map.table_.insert(vx.key, static_cast<std::uint32_t>(v));
-      map.voxels_.push_back(std::move(vx));
+      map.voxels_.push_back(vx);
+      map.payloads_.push_back(std::move(payload));
       map.forest_.makeNode();
     }
     if (r.remaining() != 0) throw std::runtime_error(what + ": " + std::to_string(r.remaining()) + " unexpected bytes at the end");
@@ -641,6 +651,7 @@ class VoxelMap {
       if (roots[root] != root) throw std::runtime_error(what + ": voxel " + std::to_string(v) + ": its root is not a root");
       map.forest_.unite(root, static_cast<std::uint32_t>(v));
     }
+    for (std::uint32_t v = 0; v < n; ++v) map.syncMatch(v);
     const std::string bad = map.checkInvariants();
     if (!bad.empty()) throw std::runtime_error(what + ": inconsistent map: " + bad);
     return map;
@@ -649,6 +660,7 @@ class VoxelMap {
   void clear() {
     table_.clear();
     voxels_.clear();
+    payloads_.clear();
     forest_.clear();
     newly_converged_.clear();
   }
@@ -664,13 +676,19 @@ class VoxelMap {
     explicit Payload(const Vector3& anchor) : acc(anchor) {}
   };
 
+  /// The hot record: a query reads its hash slot, this record and the plane it points at, three
+  /// dependent loads. match and match_id cache matchRecord's rule (the father's record for a
+  /// converged voxel, its own while collecting with a plane, none otherwise); syncMatch() restores
+  /// them after every change of state, tree, record or has_plane, and checkInvariants() checks them.
   struct Voxel {
     VoxelKey key;
     std::uint32_t last_hit = 0;  // insert call that last added a point (eviction order)
+    std::uint32_t match_id = 0;  // father id when converged, own id otherwise
     State state = State::kCollecting;
     std::int16_t change_score = 0;  // change detection: signed count of contradicting points
-    std::unique_ptr<Payload> payload;  // collecting voxels and fathers only
+    const Payload* match = nullptr;  // payloads_[match_id] when it has a plane to match, else null
   };
+  static_assert(sizeof(void*) != 8 || sizeof(Voxel) == 32, "a voxel record is half a cache line");
 
   static constexpr char kMagic[8] = {'V', 'M', 'P', 'P', 'M', 'A', 'P', '\0'};
   static constexpr std::uint32_t kFileVersion = 2;  // 2: face_margin_sigma
@@ -690,6 +708,7 @@ class VoxelMap {
   void clearKeepingCapacity() {
     table_.reset();
     voxels_.clear();
+    payloads_.clear();
     forest_.clear();
     newly_converged_.clear();
   }
@@ -721,7 +740,7 @@ class VoxelMap {
         continue;
       }
       if (heir != r) {
-        voxels_[heir].payload = std::move(voxels_[r].payload);
+        payloads_[heir] = std::move(payloads_[r]);
         ++res.fathers_rehomed;
       }
       forest_.forEachMember(r, [&](std::uint32_t m) {
@@ -729,8 +748,12 @@ class VoxelMap {
       });
     }
     for (std::size_t v = 0; v < n; ++v)
-      if (new_id[v] != VoxelHashTable::kEmpty && new_id[v] != v) voxels_[new_id[v]] = std::move(voxels_[v]);
+      if (new_id[v] != VoxelHashTable::kEmpty && new_id[v] != v) {
+        voxels_[new_id[v]] = voxels_[v];
+        payloads_[new_id[v]] = std::move(payloads_[v]);
+      }
     voxels_.erase(voxels_.begin() + next, voxels_.end());
+    payloads_.erase(payloads_.begin() + next, payloads_.end());
     table_.reset();
     forest_.clear();
     for (std::uint32_t v = 0; v < next; ++v) {
@@ -738,6 +761,7 @@ class VoxelMap {
       forest_.makeNode();
     }
     for (const auto& [root, member] : links) forest_.unite(root, member);
+    for (std::uint32_t v = 0; v < next; ++v) syncMatch(v);
     std::size_t k = 0;
     for (const std::uint32_t v : newly_converged_)
       if (new_id[v] != VoxelHashTable::kEmpty) newly_converged_[k++] = new_id[v];
@@ -771,15 +795,17 @@ class VoxelMap {
       Voxel vx;
       vx.key = *key;
       vx.last_hit = stamp_;
-      vx.payload = std::make_unique<Payload>(key->template centre<Scalar>(settings_.voxel_size_m));
+      auto payload = std::make_unique<Payload>(key->template centre<Scalar>(settings_.voxel_size_m));
       // Validate before creating the voxel so that a rejected point leaves no empty voxel behind.
-      if (!vx.payload->acc.add(p, cov)) {
+      if (!payload->acc.add(p, cov)) {
         ++res.rejected_invalid;
         return;
       }
-      voxels_.push_back(std::move(vx));
+      payloads_.push_back(std::move(payload));
+      voxels_.push_back(vx);
       forest_.makeNode();  // node ids equal voxel ids
       table_.insert(*key, v);
+      syncMatch(v);
     } else {
       Voxel& vx = voxels_[v];
       vx.last_hit = stamp_;
@@ -789,7 +815,7 @@ class VoxelMap {
         if (settings_.face_margin_sigma > Scalar(0)) shareAcrossFaces(v, *key, p, cov, res);
         return;
       }
-      if (!vx.payload->acc.add(p, cov)) {
+      if (!payloads_[v]->acc.add(p, cov)) {
         ++res.rejected_invalid;
         return;
       }
@@ -819,7 +845,7 @@ class VoxelMap {
       if (step == 0) continue;
       const std::uint32_t nv = table_.find(key.offset(a == 0 ? step : 0, a == 1 ? step : 0, a == 2 ? step : 0));
       if (nv == VoxelHashTable::kEmpty || voxels_[nv].state != State::kCollecting) continue;
-      Payload& pl = *voxels_[nv].payload;
+      Payload& pl = *payloads_[nv];
       const Plane<Scalar>* ref = pl.has_plane ? &pl.plane : ownPlane(v);
       if (!ref || !(std::abs(ref->normal()(a)) >= min_cos)) continue;
       if (!pl.acc.add(p, cov)) continue;
@@ -836,8 +862,8 @@ class VoxelMap {
   }
 
   /// The record voxel v is matched against and its voxel id: the father's when v is converged, its
-  /// own while it collects (whether or not it has a plane yet), none when it is non-planar. The one
-  /// place of that rule, for lookupVoxel and prefetchPlane (which must not wait for has_plane).
+  /// own while it collects and has a plane, none otherwise. The rule is syncMatch's; lookupVoxel and
+  /// prefetchPlane read it from the voxel record, so neither waits for the tree or the plane record.
   struct MatchRecord {
     const Payload* payload;
     std::uint32_t id;
@@ -845,17 +871,22 @@ class VoxelMap {
   };
   MatchRecord matchRecord(std::uint32_t v) const noexcept {
     const Voxel& vx = voxels_[v];
-    if (vx.state == State::kConverged) {
-      const std::uint32_t r = forest_.root(v);
-      return {voxels_[r].payload.get(), r, true};
-    }
-    return {vx.state == State::kCollecting ? vx.payload.get() : nullptr, v, false};
+    return {vx.match, vx.match_id, vx.state == State::kConverged};
+  }
+
+  /// Sets voxel v's cached match record (Voxel::match, match_id) from its state, tree and records.
+  void syncMatch(std::uint32_t v) noexcept {
+    Voxel& vx = voxels_[v];
+    const Payload* own = payloads_[v].get();
+    vx.match_id = vx.state == State::kConverged ? forest_.root(v) : v;
+    vx.match = vx.state == State::kConverged ? payloads_[vx.match_id].get()
+               : vx.state == State::kCollecting && own && own->has_plane ? own : nullptr;
   }
 
   /// Change detection (VoxelMapSettings::change_hits): returns true when voxel v was re-opened.
   bool observeChange(std::uint32_t v, const Vector3& p, const Matrix3& cov) {
     Voxel& vx = voxels_[v];
-    const Plane<Scalar>& plane = voxels_[forest_.root(v)].payload->plane;
+    const Plane<Scalar>& plane = voxels_[v].match->plane;
     Vector3 n;
     const Scalar h = plane.signedDistance(p, nullptr, &n);
     const Scalar var = n.dot(cov * n) + plane.signedDistanceVariance(p);
@@ -876,18 +907,23 @@ class VoxelMap {
   void reopen(std::uint32_t v) {
     Voxel& vx = voxels_[v];
     const bool was_root = forest_.isRoot(v);
+    auto fresh = std::make_unique<Payload>(vx.key.template centre<Scalar>(settings_.voxel_size_m));
     const std::uint32_t rest = forest_.detach(v);
-    if (was_root && rest != PlaneForest::kInvalid) voxels_[rest].payload = std::move(vx.payload);
-    vx.payload = std::make_unique<Payload>(vx.key.template centre<Scalar>(settings_.voxel_size_m));
+    if (was_root && rest != PlaneForest::kInvalid) {
+      payloads_[rest] = std::move(payloads_[v]);
+      forest_.forEachMember(rest, [&](std::uint32_t m) { syncMatch(m); });  // their father's id changed
+    }
+    payloads_[v] = std::move(fresh);
     vx.state = State::kCollecting;
     vx.change_score = 0;
+    syncMatch(v);
   }
 
   /// Life cycle (paper §III-C-2): fit once enough points, refit while collecting, converge or give up
   /// at the limit.
   void updateVoxel(std::uint32_t v) {
     Voxel& vx = voxels_[v];
-    Payload& pl = *vx.payload;
+    Payload& pl = *payloads_[v];
     const auto n = pl.acc.size();
     if (n < settings_.points_to_first_fit) return;
     const auto fit = pl.acc.fit(settings_.fit);
@@ -896,14 +932,16 @@ class VoxelMap {
       pl.plane = fit->plane;
       pl.reliable = extentReliable(fit->eigenvalues);
     }
+    syncMatch(v);
     if (n < settings_.points_to_converge) return;
     if (pl.has_plane) {
       vx.state = State::kConverged;
       newly_converged_.push_back(v);
     } else {
       vx.state = State::kNonPlanar;
-      vx.payload.reset();
+      payloads_[v].reset();
     }
+    syncMatch(v);
   }
 
   /// Algorithm 1: each newly converged voxel is tested against its converged neighbours' fathers.
@@ -925,8 +963,8 @@ class VoxelMap {
             if (nbr == VoxelHashTable::kEmpty || voxels_[nbr].state != State::kConverged) continue;
             const std::uint32_t ra = forest_.root(v), rb = forest_.root(nbr);
             if (ra == rb) continue;
-            const Payload& pa = *voxels_[ra].payload;
-            const Payload& pb = *voxels_[rb].payload;
+            const Payload& pa = *payloads_[ra];
+            const Payload& pb = *payloads_[rb];
             Coplanarity verdict;
             if (pa.reliable && pb.reliable) {
               verdict = coplanar(pa.plane, pb.plane);
@@ -1010,10 +1048,10 @@ class VoxelMap {
   /// Unites the trees of roots ra and rb and fuses their planes into the winner; frees the loser's
   /// payload (kids hold no plane, covariance or moments).
   void fuse(std::uint32_t ra, std::uint32_t rb) {
-    const std::uint32_t winner = forest_.unite(ra, rb);
+    const std::uint32_t winner = forest_.unite(ra, rb, [&](std::uint32_t m) { syncMatch(m); });
     const std::uint32_t loser = winner == ra ? rb : ra;
-    Payload& w = *voxels_[winner].payload;
-    Payload& l = *voxels_[loser].payload;
+    Payload& w = *payloads_[winner];
+    Payload& l = *payloads_[loser];
     const Plane<Scalar> pw = w.plane, plo = l.plane;
     const bool acc_merged = w.acc.merge(l.acc);
     switch (settings_.fusion) {
@@ -1035,7 +1073,7 @@ class VoxelMap {
         break;
       }
     }
-    voxels_[loser].payload.reset();
+    payloads_[loser].reset();
   }
 
   std::optional<Plane<Scalar>> fuseParametric(const Plane<Scalar>& p1, const Plane<Scalar>& p2, Scalar n1,
@@ -1067,6 +1105,7 @@ class VoxelMap {
   Scalar coplanarity_chi2_ = Scalar(16.266);  // χ²₃ quantile of settings_.coplanarity_confidence
   VoxelHashTable table_;
   std::vector<Voxel> voxels_;  // id = forest node id
+  std::vector<std::unique_ptr<Payload>> payloads_;  // by voxel id: collecting voxels and fathers only
   PlaneForest forest_;
   std::vector<std::uint32_t> newly_converged_;
   std::uint32_t stamp_ = 0;  // insert calls so far

@@ -129,8 +129,8 @@ class PointToPlaneMatcher {
     const Vector3 t = T_world_body.translation();
     const Scalar voxel_size = map_->settings().voxel_size_m;
     // A pipeline of loads: kAhead points before a point is matched it is transformed and keyed and
-    // its hash slot prefetched; kFind points before, its voxel is found and its record and tree node
-    // prefetched; kPlane points before, its plane. Each load then overlaps the work on the points in
+    // its hash slot prefetched; kFind points before, its voxel is found and its record prefetched;
+    // kPlane points before, the plane the record points at. Each load then overlaps the work on the points in
     // between (bench_match, BM_MatchAllVmpp: the plane stage took 10 % off in scan order, 20 % in
     // random order; longer distances measured slower). Results are those of matchInto point by
     // point.
@@ -307,9 +307,21 @@ class PointToPlaneMatcher {
       return std::abs(static_cast<std::int64_t>(c) + s) <= kMaxVoxelKeyComponent;
     };
     const std::int32_t sx = step(0), sy = step(1), sz = step(2);
-    if (inRange(k.x, sx)) consider(q, map_->findVoxel(k.offset(sx, 0, 0)), best, out);
-    if (inRange(k.y, sy)) consider(q, map_->findVoxel(k.offset(0, sy, 0)), best, out);
-    if (inRange(k.z, sz)) consider(q, map_->findVoxel(k.offset(0, 0, sz)), best, out);
+    // The three chains of loads (slot, record, plane) are independent: start each stage for all
+    // three before the next, then consider them in axis order (ties keep the first).
+    VoxelKey keys[3];
+    int n = 0;
+    if (inRange(k.x, sx)) keys[n++] = k.offset(sx, 0, 0);
+    if (inRange(k.y, sy)) keys[n++] = k.offset(0, sy, 0);
+    if (inRange(k.z, sz)) keys[n++] = k.offset(0, 0, sz);
+    for (int i = 0; i < n; ++i) map_->prefetch(keys[i]);
+    std::uint32_t ids[3];
+    for (int i = 0; i < n; ++i) {
+      ids[i] = map_->findVoxel(keys[i]);
+      map_->prefetchVoxel(ids[i]);
+    }
+    for (int i = 0; i < n; ++i) map_->prefetchPlane(ids[i]);
+    for (int i = 0; i < n; ++i) consider(q, ids[i], best, out);
   }
 
   const VoxelMap<Scalar>* map_;
