@@ -8,7 +8,8 @@
 // registrations of this pair (nanoflann ICP 0.18–0.23°, point-to-plane ICP 0.20°, GICP 0.17–0.45°
 // depending on the grid), so the tests assert the translation and report the rotation. The offset
 // does not depend on the map: 0.25 / 0.5 / 1 m voxels, merging on or off, and the map built from
-// either scan give 0.16-0.26 deg, 0.15-0.20 deg of it about x.
+// either scan give 0.16-0.26 deg, 0.15-0.20 deg of it about x. The reference's own source does not
+// check it to 0.1 deg either: small_gicp's registration tests accept 2.5 deg / 0.2 m against it.
 #include <catch2/catch.hpp>
 
 #include <cstdlib>
