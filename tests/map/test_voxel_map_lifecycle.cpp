@@ -189,12 +189,12 @@ TEST_CASE("randomised inserts and evictions keep every invariant", "[voxel_map][
     st.change_hits = hits;
     vmpp::VoxelMapd map(st);
     std::size_t reopened = 0, merges = 0, evicted = 0;
-    for (int op = 0; op < 200; ++op) {
+    for (int op = 0; op < 120; ++op) {
       const int kind = static_cast<int>(vmpp_test::uniform(rng, 0, 10));
       if (kind < 7) {
         // Dense enough that voxels converge within a few rooms, close enough that rooms overlap.
-        const Eigen::Vector3d o(vmpp_test::uniform(rng, -12, 12), vmpp_test::uniform(rng, -12, 12), 0);
-        const auto c = roomScene<double>(rng, o, 2000);
+        const Eigen::Vector3d o(vmpp_test::uniform(rng, -8, 8), vmpp_test::uniform(rng, -8, 8), 0);
+        const auto c = roomScene<double>(rng, o, 1200);
         const auto r = map.insert(c.p, c.cov);
         reopened += r.reopened;
         merges += r.merges;

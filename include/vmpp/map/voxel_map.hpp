@@ -431,37 +431,38 @@ class VoxelMap {
     for (std::uint32_t v = 0; v < voxels_.size(); ++v) {
       const Voxel& vx = voxels_[v];
       const Payload* pl = payloads_[v].get();
-      const std::string id = "voxel " + std::to_string(v) + ": ";
-      if (table_.find(vx.key) != v) return id + "the table does not map its key to it";
+      // The message is built only for a violation (this runs after every fuzzer operation).
+      const auto id = [v](const char* what) { return "voxel " + std::to_string(v) + ": " + what; };
+      if (table_.find(vx.key) != v) return id("the table does not map its key to it");
       const std::uint32_t r = forest_.root(v);
-      if (r >= voxels_.size()) return id + "root out of range";
-      if (forest_.root(r) != r) return id + "depth > 2 (its root is not a root)";
+      if (r >= voxels_.size()) return id("root out of range");
+      if (forest_.root(r) != r) return id("depth > 2 (its root is not a root)");
       if (r != v) ++kids[r];
       switch (vx.state) {
         case State::kCollecting:
-          if (r != v) return id + "collecting but in a tree";
-          if (!pl) return id + "collecting without a plane record";
+          if (r != v) return id("collecting but in a tree");
+          if (!pl) return id("collecting without a plane record");
           break;
         case State::kNonPlanar:
-          if (r != v) return id + "non-planar but in a tree";
-          if (pl) return id + "non-planar with a plane record";
+          if (r != v) return id("non-planar but in a tree");
+          if (pl) return id("non-planar with a plane record");
           break;
         case State::kConverged:
-          if (voxels_[r].state != State::kConverged) return id + "converged with a root that is not";
-          if (r == v && !pl) return id + "father without a plane record";
-          if (r != v && pl) return id + "kid holding a plane record";
-          if (r == v && !pl->has_plane) return id + "father without a plane";
+          if (voxels_[r].state != State::kConverged) return id("converged with a root that is not");
+          if (r == v && !pl) return id("father without a plane record");
+          if (r != v && pl) return id("kid holding a plane record");
+          if (r == v && !pl->has_plane) return id("father without a plane");
           break;
         default:
-          return id + "invalid state";
+          return id("invalid state");
       }
       if (pl && (!pl->plane.params().allFinite() || !pl->plane.covariance().allFinite()))
-        return id + "plane not finite";
+        return id("plane not finite");
       // The cached match record (Voxel::match, match_id) against the rule it caches.
       const std::uint32_t match_id = vx.state == State::kConverged ? r : v;
       const bool matchable = vx.state == State::kConverged || (pl && pl->has_plane);
       const Payload* match = matchable ? payloads_[match_id].get() : nullptr;
-      if (vx.match_id != match_id || vx.match != match) return id + "stale cached match record";
+      if (vx.match_id != match_id || vx.match != match) return id("stale cached match record");
     }
     for (std::uint32_t v = 0; v < voxels_.size(); ++v)
       if (forest_.isRoot(v) && forest_.kidCount(v) != kids[v])
@@ -607,22 +608,24 @@ class VoxelMap {
       vx.key.x = r.get<std::int32_t>();
       vx.key.y = r.get<std::int32_t>();
       vx.key.z = r.get<std::int32_t>();
-      const std::string id = what + ": voxel " + std::to_string(v) + ": ";
+      const auto id = [&what, v](const char* problem) {
+        return what + ": voxel " + std::to_string(v) + ": " + problem;
+      };
       for (const std::int32_t c : {vx.key.x, vx.key.y, vx.key.z})
-        if (std::abs(static_cast<std::int64_t>(c)) > kMaxVoxelKeyComponent) throw std::runtime_error(id + "key out of range");
+        if (std::abs(static_cast<std::int64_t>(c)) > kMaxVoxelKeyComponent) throw std::runtime_error(id("key out of range"));
       vx.last_hit = r.get<std::uint32_t>();
       const auto state = r.get<std::uint8_t>();
-      if (state > static_cast<std::uint8_t>(State::kNonPlanar)) throw std::runtime_error(id + "invalid state");
+      if (state > static_cast<std::uint8_t>(State::kNonPlanar)) throw std::runtime_error(id("invalid state"));
       vx.state = static_cast<State>(state);
       vx.change_score = r.get<std::int16_t>();
       roots[v] = r.get<std::uint32_t>();
-      if (roots[v] >= n) throw std::runtime_error(id + "root out of range");
+      if (roots[v] >= n) throw std::runtime_error(id("root out of range"));
       if (r.get<std::uint8_t>() != 0) {
         auto pl = std::make_unique<Payload>(Vector3::Zero());
         pl->has_plane = r.get<std::uint8_t>() != 0;
         pl->reliable = r.get<std::uint8_t>() != 0;
         const auto axis = r.get<std::uint8_t>();
-        if (axis > 2) throw std::runtime_error(id + "invalid main axis");
+        if (axis > 2) throw std::runtime_error(id("invalid main axis"));
         const Vector3 anchor = getMatrix<Vector3>(r), params = getMatrix<Vector3>(r);
         const Matrix3 cov = getMatrix<Matrix3>(r);
         pl->plane = Plane<Scalar>(static_cast<Axis>(axis), anchor, params, cov);
@@ -634,11 +637,11 @@ class VoxelMap {
         raw.count = r.get<std::uint64_t>();
         raw.anchored = r.get<std::uint8_t>() != 0;
         auto acc = PlaneAccumulator<Scalar>::fromRawState(raw);
-        if (!acc) throw std::runtime_error(id + "invalid moments");
+        if (!acc) throw std::runtime_error(id("invalid moments"));
         pl->acc = *acc;
         payload = std::move(pl);
       }
-      if (map.table_.find(vx.key) != VoxelHashTable::kEmpty) throw std::runtime_error(id + "duplicate key");
+      if (map.table_.find(vx.key) != VoxelHashTable::kEmpty) throw std::runtime_error(id("duplicate key"));
       map.table_.insert(vx.key, static_cast<std::uint32_t>(v));
       map.voxels_.push_back(vx);
       map.payloads_.push_back(std::move(payload));
