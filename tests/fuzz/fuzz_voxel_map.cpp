@@ -4,7 +4,8 @@
 // pose, match, evict by radius, evict least recently hit, save→load round trip (must reproduce the
 // bytes), and load from the remaining input (with a valid checksum appended, so that the parser
 // behind it is exercised). After every operation the map's invariants must hold; any violation or
-// round-trip difference aborts, which libFuzzer reports as a crash.
+// round-trip difference aborts, which libFuzzer reports as a crash. The seed change_reopen re-opens
+// a converged voxel (change detection) between merges.
 #include <cstdint>
 #include <cstdio>
 #include <cstdlib>
@@ -68,6 +69,10 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
   st.merging = (cfg & 64) == 0;
   st.fusion = static_cast<vmpp::FusionMode>((cfg >> 4) % 3);
   st.max_voxels = (cfg & 128) ? 64 : 0;
+  // Change detection from the input's last byte (read in place, so the program is not shifted):
+  // 0 off, else re-open after 1–3 contradicting points, which the off-plane points of most inputs
+  // give, so that trees are split and fathers hand over their record between the operations.
+  st.change_hits = size > 1 ? data[size - 1] % 4 : 0;
   vmpp::VoxelMapd map(st);
   const vmpp::PointNoiseModeld noise;
   int ops = 0;
