@@ -102,6 +102,27 @@ struct Scene {
       if ((cylinders[i].centre - o.head<2>()).norm() < range_m + cylinders[i].radius) cyl_ids.push_back(static_cast<int>(i));
   }
 
+  /// Of the cylinders `in`, those a ray from o can enter when its horizontal direction lies within
+  /// the fan of unit horizontal directions around u0 whose half-angle δ has sin δ = sin_delta
+  /// (δ ≤ 90°), in the same order. Conservative, so cast() over `out` returns what it returns over
+  /// `in` for every such ray: with v = c − o, a ray at angle ψ from u0 (|ψ| ≤ δ) passes within r of
+  /// c only if |u0 × v| ≤ r + |v| sin δ (|sin θ| ≤ |sin(θ − ψ)| + |sin ψ|), and from outside it
+  /// enters ahead only if u·v > 0, so u0·v > −|v| sin δ. Origins within r keep the cylinder.
+  void cullFan(const Eigen::Vector3d& o, const Eigen::Vector2d& u0, double sin_delta, const std::vector<int>& in,
+               std::vector<int>& out) const {
+    out.clear();
+    constexpr double kSlack = 1e-6;  // m, far above the rounding of these few operations
+    for (const int i : in) {
+      const Cylinder& c = cylinders[static_cast<std::size_t>(i)];
+      const double vx = c.centre.x() - o.x(), vy = c.centre.y() - o.y();
+      const double dist = std::sqrt(vx * vx + vy * vy), spread = dist * sin_delta + kSlack;
+      const bool inside = dist <= c.radius + kSlack;
+      const bool near_line = std::abs(u0.x() * vy - u0.y() * vx) <= c.radius + spread;
+      const bool ahead = u0.x() * vx + u0.y() * vy > -spread;
+      if (inside || (near_line && ahead)) out.push_back(i);
+    }
+  }
+
  private:
   double castGround(const Eigen::Vector3d& o, const Eigen::Vector3d& d, double t_min, double t_max) const {
     const auto f = [&](double t) {

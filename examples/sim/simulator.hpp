@@ -91,10 +91,11 @@ class Simulator {
     spec_.scene.cull(traj_.pose(out.t_start).translation(), s_.max_range_m + 5, boxes, cyls);
     // The LiDAR's pose at a firing time (the spinning LiDAR's beams of one azimuth share it).
     const auto poseAt = [&](double dt) -> Eigen::Isometry3d { return traj_.pose(out.t_start + dt) * s_.T_body_lidar; };
-    const auto shoot = [&](double dt, const Eigen::Isometry3d& T_wl, const Eigen::Vector3d& dir_lidar) {
+    const auto shoot = [&](double dt, const Eigen::Isometry3d& T_wl, const Eigen::Vector3d& dir_lidar,
+                           const std::vector<int>& ray_cyls) {
       const double t = out.t_start + dt;
       const double r = spec_.scene.cast(T_wl.translation(), T_wl.linear() * dir_lidar, s_.min_range_m, s_.max_range_m,
-                                        t, boxes, cyls);
+                                        t, boxes, ray_cyls);
       if (!(r < s_.max_range_m)) return;
       // Noise: range along the beam, bearing as a small rotation of the beam direction.
       Eigen::Vector3d e1 = dir_lidar.unitOrthogonal(), e2 = dir_lidar.cross(e1);
@@ -110,11 +111,29 @@ class Simulator {
         cos_el[b] = std::cos(el);
         sin_el[b] = std::sin(el);
       }
+      std::vector<int> fan_cyls;
       for (int a = 0; a < azimuths; ++a) {
         const double dt = s_.scan_period_s * a / azimuths;
         const double az = 2 * kPi * a / azimuths, cos_az = std::cos(az), sin_az = std::sin(az);
         const Eigen::Isometry3d T_wl = poseAt(dt);
-        for (int b = 0; b < beams; ++b) shoot(dt, T_wl, Eigen::Vector3d(cos_el[b] * cos_az, cos_el[b] * sin_az, sin_el[b]));
+        // The 32 beams of an azimuth fan out in a nearly vertical plane: test each cylinder once
+        // against the fan's horizontal directions (Scene::cullFan), not once per beam. A fan wider
+        // than 90° (the sensor tipped over) keeps every cylinder.
+        const Eigen::Matrix3d& R = T_wl.linear();
+        Eigen::Vector2d u0 = (R * Eigen::Vector3d(cos_el[0] * cos_az, cos_el[0] * sin_az, sin_el[0])).head<2>();
+        double sin_delta = 0;
+        bool fan_ok = u0.norm() > 1e-6;
+        if (fan_ok) u0.normalize();
+        for (int b = 1; b < beams && fan_ok; ++b) {
+          const Eigen::Vector2d u = (R * Eigen::Vector3d(cos_el[b] * cos_az, cos_el[b] * sin_az, sin_el[b])).head<2>();
+          const double n = u.norm();
+          if (!(n > 1e-6) || !(u0.dot(u) > 0)) fan_ok = false;
+          else sin_delta = std::max(sin_delta, std::abs(u0.x() * u.y() - u0.y() * u.x()) / n);
+        }
+        if (fan_ok) spec_.scene.cullFan(T_wl.translation(), u0, sin_delta, cyls, fan_cyls);
+        const std::vector<int>& beam_cyls = fan_ok ? fan_cyls : cyls;
+        for (int b = 0; b < beams; ++b)
+          shoot(dt, T_wl, Eigen::Vector3d(cos_el[b] * cos_az, cos_el[b] * sin_az, sin_el[b]), beam_cyls);
       }
     } else {
       const int n = 20000;
@@ -124,7 +143,7 @@ class Simulator {
         const double t = out.t_start + dt;
         const double ay = half_fov * 0.5 * (std::cos(w1 * t) + std::cos(w2 * t));
         const double az = half_fov * 0.5 * (std::sin(w1 * t) + std::sin(w2 * t));
-        shoot(dt, poseAt(dt), Eigen::Vector3d(1.0, std::tan(ay), std::tan(az)).normalized());
+        shoot(dt, poseAt(dt), Eigen::Vector3d(1.0, std::tan(ay), std::tan(az)).normalized(), cyls);
       }
     }
     return out;

@@ -142,6 +142,41 @@ TEST_CASE("Simulator: deterministic from the seed", "[sim]") {
   CHECK_THROWS_WITH(vmpp_sim::makeScene("moon"), Catch::Contains("unknown scene 'moon'"));
 }
 
+TEST_CASE("Simulator: the fan cull of cylinders leaves every cast unchanged", "[sim]") {
+  // Forest: 300 trunks. Random origins among them, random fans (half-angle up to 60°), rays at any
+  // angle within the fan and any elevation: the cast over the culled list equals the full cast.
+  const vmpp_sim::SceneSpec spec = vmpp_sim::makeScene("forest");
+  const vmpp_sim::Scene& scene = spec.scene;
+  REQUIRE(scene.cylinders.size() == 300);
+  auto rng = vmpp_test::makeRng(211);
+  std::vector<int> boxes, all, fan;
+  std::size_t rays = 0, trunk_hits = 0, differ = 0, kept = 0, total = 0;
+  for (int trial = 0; trial < 200; ++trial) {
+    const Eigen::Vector3d o(vmpp_test::uniform(rng, -20, 60), vmpp_test::uniform(rng, -20, 40), vmpp_test::uniform(rng, 0.5, 2));
+    scene.cull(o, 100, boxes, all);
+    const double phi0 = vmpp_test::uniform(rng, -M_PI, M_PI);
+    const double delta = trial % 4 == 0 ? 0.0 : vmpp_test::uniform(rng, 0, M_PI / 3);
+    const Eigen::Vector2d u0(std::cos(phi0), std::sin(phi0));
+    scene.cullFan(o, u0, std::sin(delta), all, fan);
+    kept += fan.size();
+    total += all.size();
+    for (int k = 0; k < 200; ++k) {
+      const double psi = k == 0 ? delta : k == 1 ? -delta : vmpp_test::uniform(rng, -delta, delta);  // edges too
+      const double el = vmpp_test::uniform(rng, -0.5, 0.3);
+      const Eigen::Vector3d d(std::cos(el) * std::cos(phi0 + psi), std::cos(el) * std::sin(phi0 + psi), std::sin(el));
+      const double full = scene.cast(o, d, 0.3, 100, 0, boxes, all);
+      const double culled = scene.cast(o, d, 0.3, 100, 0, boxes, fan);
+      ++rays;
+      if (full != culled) ++differ;
+      if (full < scene.cast(o, d, 0.3, 100, 0, boxes, {})) ++trunk_hits;
+    }
+  }
+  INFO(rays << " rays, " << trunk_hits << " end on a trunk; the cull keeps " << kept << " of " << total << " trunks");
+  CHECK(differ == 0);
+  CHECK(trunk_hits > rays / 10);  // the rays do meet trunks, so the comparison means something
+  CHECK(kept * 5 < total);        // and the cull drops most of them
+}
+
 TEST_CASE("Simulator: laps override the scene's own and are validated", "[sim]") {
   vmpp_sim::SimSettings s;
   s.scene = "corridor";
