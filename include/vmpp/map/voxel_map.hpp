@@ -364,7 +364,9 @@ class VoxelMap {
   std::size_t memoryBoundBytes() const noexcept {
     const std::size_t n = settings_.max_voxels;
     if (n == 0) return 0;
-    return table_.bytesHeld() + n * (sizeof(Voxel) + sizeof(std::unique_ptr<Payload>) + sizeof(Payload) + sizeof(std::uint32_t)) + forest_.bytesHeld();
+    const std::size_t per_voxel =
+        sizeof(Voxel) + sizeof(std::unique_ptr<Payload>) + sizeof(Payload) + sizeof(std::uint32_t);
+    return table_.bytesHeld() + n * per_voxel + forest_.bytesHeld();
   }
 
   /// Evicts every voxel whose centre is farther than radius_m from centre_world (e.g. the sensor).
@@ -458,11 +460,9 @@ class VoxelMap {
       }
       if (pl && (!pl->plane.params().allFinite() || !pl->plane.covariance().allFinite()))
         return id("plane not finite");
-      // The cached match record (Voxel::match, match_id) against the rule it caches.
-      const std::uint32_t match_id = vx.state == State::kConverged ? r : v;
-      const bool matchable = vx.state == State::kConverged || (pl && pl->has_plane);
-      const Payload* match = matchable ? payloads_[match_id].get() : nullptr;
-      if (vx.match_id != match_id || vx.match != match) return id("stale cached match record");
+      // The cached match record against the rule it caches, evaluated on the current tree and records.
+      const MatchRecord rule = matchRule(v);
+      if (vx.match_id != rule.id || vx.match != rule.payload) return id("stale cached match record");
     }
     for (std::uint32_t v = 0; v < voxels_.size(); ++v)
       if (forest_.isRoot(v) && forest_.kidCount(v) != kids[v])
@@ -865,7 +865,7 @@ class VoxelMap {
   }
 
   /// The record voxel v is matched against and its voxel id: the father's when v is converged, its
-  /// own while it collects and has a plane, none otherwise. The rule is syncMatch's; lookupVoxel and
+  /// own while it collects and has a plane, none otherwise. The rule is matchRule's; lookupVoxel and
   /// prefetchPlane read it from the voxel record, so neither waits for the tree or the plane record.
   struct MatchRecord {
     const Payload* payload;
@@ -877,13 +877,23 @@ class VoxelMap {
     return {vx.match, vx.match_id, vx.state == State::kConverged};
   }
 
-  /// Sets voxel v's cached match record (Voxel::match, match_id) from its state, tree and records.
-  void syncMatch(std::uint32_t v) noexcept {
-    Voxel& vx = voxels_[v];
+  /// The rule the cache holds, from voxel v's state, tree and records (what matchRecord returns
+  /// while the cache is current).
+  MatchRecord matchRule(std::uint32_t v) const noexcept {
+    const Voxel& vx = voxels_[v];
+    if (vx.state == State::kConverged) {
+      const std::uint32_t r = forest_.root(v);
+      return {payloads_[r].get(), r, true};
+    }
     const Payload* own = payloads_[v].get();
-    vx.match_id = vx.state == State::kConverged ? forest_.root(v) : v;
-    vx.match = vx.state == State::kConverged ? payloads_[vx.match_id].get()
-               : vx.state == State::kCollecting && own && own->has_plane ? own : nullptr;
+    return {vx.state == State::kCollecting && own && own->has_plane ? own : nullptr, v, false};
+  }
+
+  /// Sets voxel v's cached match record (Voxel::match, match_id) from matchRule.
+  void syncMatch(std::uint32_t v) noexcept {
+    const MatchRecord m = matchRule(v);
+    voxels_[v].match = m.payload;
+    voxels_[v].match_id = m.id;
   }
 
   /// Change detection (VoxelMapSettings::change_hits): returns true when voxel v was re-opened.
@@ -935,14 +945,14 @@ class VoxelMap {
       pl.plane = fit->plane;
       pl.reliable = extentReliable(fit->eigenvalues);
     }
-    syncMatch(v);
-    if (n < settings_.points_to_converge) return;
-    if (pl.has_plane) {
-      vx.state = State::kConverged;
-      newly_converged_.push_back(v);
-    } else {
-      vx.state = State::kNonPlanar;
-      payloads_[v].reset();
+    if (n >= settings_.points_to_converge) {
+      if (pl.has_plane) {
+        vx.state = State::kConverged;
+        newly_converged_.push_back(v);
+      } else {
+        vx.state = State::kNonPlanar;
+        payloads_[v].reset();
+      }
     }
     syncMatch(v);
   }

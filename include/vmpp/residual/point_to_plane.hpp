@@ -130,10 +130,10 @@ class PointToPlaneMatcher {
     const Scalar voxel_size = map_->settings().voxel_size_m;
     // A pipeline of loads: kAhead points before a point is matched it is transformed and keyed and
     // its hash slot prefetched; kFind points before, its voxel is found and its record prefetched;
-    // kPlane points before, the plane the record points at. Each load then overlaps the work on the points in
-    // between (bench_match, BM_MatchAllVmpp: the plane stage took 10 % off in scan order, 20 % in
-    // random order; longer distances measured slower). Results are those of matchInto point by
-    // point.
+    // kPlane points before, the plane the record points at. Each load then overlaps the work on the
+    // points in between (bench_match, BM_MatchAllVmpp: the plane stage took 10 % off in scan order,
+    // 20 % in random order; longer distances measured slower). Results are those of matchInto point
+    // by point.
     constexpr std::size_t kAhead = 8, kFind = 4, kPlane = 2;  // distances in points
     struct Ahead {
       Vector3 p_body, p_world;
