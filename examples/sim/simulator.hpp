@@ -119,21 +119,22 @@ class Simulator {
         // The 32 beams of an azimuth fan out in a nearly vertical plane: test each cylinder once
         // against the fan's horizontal directions (Scene::cullFan), not once per beam. A fan wider
         // than 90° (the sensor tipped over) keeps every cylinder.
+        Eigen::Vector3d dir_lidar[beams];
+        for (int b = 0; b < beams; ++b) dir_lidar[b] = Eigen::Vector3d(cos_el[b] * cos_az, cos_el[b] * sin_az, sin_el[b]);
         const Eigen::Matrix3d& R = T_wl.linear();
-        Eigen::Vector2d u0 = (R * Eigen::Vector3d(cos_el[0] * cos_az, cos_el[0] * sin_az, sin_el[0])).head<2>();
+        Eigen::Vector2d u0 = (R * dir_lidar[0]).head<2>();
         double sin_delta = 0;
         bool fan_ok = u0.norm() > 1e-6;
         if (fan_ok) u0.normalize();
         for (int b = 1; b < beams && fan_ok; ++b) {
-          const Eigen::Vector2d u = (R * Eigen::Vector3d(cos_el[b] * cos_az, cos_el[b] * sin_az, sin_el[b])).head<2>();
+          const Eigen::Vector2d u = (R * dir_lidar[b]).head<2>();
           const double n = u.norm();
           if (!(n > 1e-6) || !(u0.dot(u) > 0)) fan_ok = false;
           else sin_delta = std::max(sin_delta, std::abs(u0.x() * u.y() - u0.y() * u.x()) / n);
         }
         if (fan_ok) spec_.scene.cullFan(T_wl.translation(), u0, sin_delta, cyls, fan_cyls);
         const std::vector<int>& beam_cyls = fan_ok ? fan_cyls : cyls;
-        for (int b = 0; b < beams; ++b)
-          shoot(dt, T_wl, Eigen::Vector3d(cos_el[b] * cos_az, cos_el[b] * sin_az, sin_el[b]), beam_cyls);
+        for (int b = 0; b < beams; ++b) shoot(dt, T_wl, dir_lidar[b], beam_cyls);
       }
     } else {
       const int n = 20000;
