@@ -22,16 +22,19 @@ function(vmpp_add_test name)
   target_link_libraries(${name} PRIVATE vmpp::vmpp Catch2::Catch2 Threads::Threads vmpp_project_warnings)
   target_compile_definitions(${name} PRIVATE VMPP_SHARED_DATA_DIR="${VMPP_SHARED_DATA_DIR}")
   if(VMPP_UNITY_TESTS)
-    set_target_properties(${name} PROPERTIES UNITY_BUILD ON)
+    # One translation unit per executable, however many files (CMake's default batch is 8).
+    set_target_properties(${name} PROPERTIES UNITY_BUILD ON UNITY_BUILD_BATCH_SIZE 0)
   endif()
   catch_discover_tests(${name} TEST_PREFIX "${name}: ")
 endfunction()
 
-vmpp_add_test(vmpp_test_core core/test_point_noise_model.cpp core/test_plane.cpp core/test_plane_accumulator.cpp
-              core/test_so3.cpp)
-vmpp_add_test(vmpp_test_map map/test_voxel_key.cpp map/test_plane_forest.cpp map/test_voxel_hash_table.cpp
-              map/test_voxel_map.cpp map/test_voxel_map_lifecycle.cpp)
-vmpp_add_test(vmpp_test_residual residual/test_point_to_plane.cpp)
+# The library's unit tests (core, map, residual) in one executable: as one unity translation unit
+# the Plane, PlaneAccumulator and VoxelMap templates they share are instantiated once instead of
+# three times (GCC 12 -O3: 171 instead of 265 CPU-seconds; clang-14 with the sanitizers: 147
+# instead of 265).
+vmpp_add_test(vmpp_test_unit core/test_point_noise_model.cpp core/test_plane.cpp core/test_plane_accumulator.cpp
+              core/test_so3.cpp map/test_voxel_key.cpp map/test_plane_forest.cpp map/test_voxel_hash_table.cpp
+              map/test_voxel_map.cpp map/test_voxel_map_lifecycle.cpp residual/test_point_to_plane.cpp)
 vmpp_add_test(vmpp_test_examples examples/test_ply_reader.cpp examples/test_pcd_reader.cpp examples/test_datasets.cpp
               examples/test_ieskf.cpp)
 target_include_directories(vmpp_test_examples PRIVATE ${PROJECT_SOURCE_DIR}/examples)

@@ -416,7 +416,7 @@ void checkBatchPipeline() {
   std::vector<vmpp::PointToPlaneResidual<Scalar>> batch;
   // Every start and length around the pipeline's depth (8), and the whole cloud.
   for (const std::size_t begin : {std::size_t(0), std::size_t(3)}) {
-    for (const std::size_t len : {0, 1, 2, 3, 4, 5, 7, 8, 9, 16, 17, 3000 - 3}) {
+    for (const std::size_t len : {0u, 1u, 2u, 3u, 4u, 5u, 7u, 8u, 9u, 16u, 17u, 3000u - 3u}) {
       const std::size_t end = begin + len;
       matcher.matchRange(cloud, begin, end, T, noise, batch);
       std::size_t j = 0;
