@@ -126,6 +126,18 @@ struct ImuMeasurement {
   Eigen::Vector3d gyro = Eigen::Vector3d::Zero(), acc = Eigen::Vector3d::Zero();
 };
 
+/// Rotation R_world_body that takes the body-frame direction `up_body` (any length > 0) to world +z by
+/// the smallest angle: θ = atan2(‖u × z‖, u·z) about u × z; a half turn about x when u points
+/// straight down. (Eigen's Quaternion::FromTwoVectors gives the same rotation, but its SVD for the
+/// opposite case costs GCC 12 about 7 s of compile time in every file that includes it.)
+inline Eigen::Matrix3d rotationToZUp(const Eigen::Vector3d& up_body) {
+  const Eigen::Vector3d u = up_body.normalized();
+  const Eigen::Vector3d axis = u.cross(Eigen::Vector3d::UnitZ());
+  const double s = axis.norm(), c = u.z();
+  if (s < 1e-15) return c > 0 ? Eigen::Matrix3d::Identity() : Eigen::Vector3d(1, -1, -1).asDiagonal().toDenseMatrix();
+  return vmpp::so3Exp<double>(axis * (std::atan2(s, c) / s));
+}
+
 /// Initial state from a static interval: gravity from the mean specific force (its direction
 /// defines world z-up, its magnitude is replaced by `gravity_mps2`), the gyro bias from the mean
 /// rate, yaw zero. Throws when the interval is empty or not static (rate or specific-force spread too
@@ -152,8 +164,10 @@ inline NavState initialiseFromStatic(const std::vector<ImuMeasurement>& samples,
   if (va > max_acc_std)
     throw std::runtime_error("IMU initialisation: the platform is not static (accelerometer spread " +
                              std::to_string(va) + " m/s²)");
+  if (!(ma.norm() > 1e-6))
+    throw std::runtime_error("IMU initialisation: the mean specific force is zero or not finite (no gravity to level on)");
   NavState x;
-  x.R = Eigen::Quaterniond::FromTwoVectors(ma, Eigen::Vector3d::UnitZ()).toRotationMatrix();
+  x.R = rotationToZUp(ma);
   x.bg = mg;
   x.g = Eigen::Vector3d(0, 0, -gravity_mps2);
   return x;

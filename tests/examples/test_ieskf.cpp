@@ -97,6 +97,27 @@ TEST_CASE("IESKF: static initialisation finds gravity and the gyro bias, refuses
   for (std::size_t k = 0; k < moving.size(); ++k) moving[k].gyro.x() += 0.5 * std::sin(0.1 * double(k));
   CHECK_THROWS_WITH(vmpp_examples::initialiseFromStatic(moving), Catch::Contains("not static"));
   CHECK_THROWS_WITH(vmpp_examples::initialiseFromStatic({}), Catch::Contains("fewer than 10"));
+  const std::vector<vmpp_examples::ImuMeasurement> falling(50);  // zero specific force: nothing to level on
+  CHECK_THROWS_WITH(vmpp_examples::initialiseFromStatic(falling), Catch::Contains("specific force is zero"));
+}
+
+TEST_CASE("IESKF: the levelling rotation takes the mean specific force to +z by the smallest angle", "[ieskf]") {
+  auto rng = vmpp_test::makeRng(61);
+  std::vector<Eigen::Vector3d> dirs = {{0, 0, 1}, {0, 0, -1}, {0, 0, -5}, {1e-17, 0, -1}, {1e-9, 0, -1},
+                                       {1e-9, -1e-9, 1}, {1, 0, 0}, {0, -2, 0}, {0.3, -0.2, 9.8}};
+  for (int i = 0; i < 2000; ++i) dirs.push_back(vmpp_test::uniform(rng, 0.1, 20) * vmpp_test::gaussVec(rng).normalized());
+  for (const Eigen::Vector3d& a : dirs) {
+    INFO("direction " << a.transpose());
+    const Eigen::Matrix3d R = vmpp_examples::rotationToZUp(a);
+    CHECK((R.transpose() * R - Eigen::Matrix3d::Identity()).norm() < 1e-12);
+    CHECK(R.determinant() == Approx(1.0).epsilon(1e-12));
+    CHECK((R * a.normalized() - Eigen::Vector3d::UnitZ()).norm() < 1e-12);
+    // The smallest such rotation turns by the angle between a and z (between 0 and π).
+    const double angle_between = std::atan2(a.normalized().cross(Eigen::Vector3d::UnitZ()).norm(), a.normalized().z());
+    const double turned = std::atan2(0.5 * Eigen::Vector3d(R(2, 1) - R(1, 2), R(0, 2) - R(2, 0), R(1, 0) - R(0, 1)).norm(),
+                                     0.5 * (R.trace() - 1.0));
+    CHECK(std::abs(turned - angle_between) < 1e-9);
+  }
 }
 
 TEST_CASE("IESKF: perfect simulated IMU data reproduces the ground truth", "[ieskf][sim]") {
