@@ -114,9 +114,7 @@ TEST_CASE("IESKF: the levelling rotation takes the mean specific force to +z by 
     CHECK((R * a.normalized() - Eigen::Vector3d::UnitZ()).norm() < 1e-12);
     // The smallest such rotation turns by the angle between a and z (between 0 and π).
     const double angle_between = std::atan2(a.normalized().cross(Eigen::Vector3d::UnitZ()).norm(), a.normalized().z());
-    const double turned = std::atan2(0.5 * Eigen::Vector3d(R(2, 1) - R(1, 2), R(0, 2) - R(2, 0), R(1, 0) - R(0, 1)).norm(),
-                                     0.5 * (R.trace() - 1.0));
-    CHECK(std::abs(turned - angle_between) < 1e-9);
+    CHECK(std::abs(Eigen::AngleAxisd(R).angle() - angle_between) < 1e-9);
   }
 }
 
