@@ -1,6 +1,6 @@
 # ctest helper: configure and build the library's unit tests (vmpp_test_unit: core, map, residual) with
 # AddressSanitizer + UndefinedBehaviorSanitizer in BIN (from the sources in SRC; with CLANG when
-# given: it compiles these Eigen-heavy tests about twice as fast as g++), then run each; any
+# given: it compiles these Eigen-heavy tests about twice as fast as g++), then run it; any
 # sanitizer report fails the test. The 1e7-point soak and the [heavy] statistics (80 map builds of
 # tilted floors) are left to the normal build (they take minutes
 # under ASan); the randomised eviction sequences run here.
@@ -10,8 +10,8 @@ if(CLANG)
   set(_compiler -DCMAKE_CXX_COMPILER=${CLANG})
 endif()
 # Unity build: one translation unit per test executable instantiates the map templates once instead
-# of once per file (measured: 304 instead of 404 CPU-seconds when the tests were three executables;
-# as one, 147 CPU-seconds).
+# of once per file (when the tests were three executables: 304 instead of 404 CPU-seconds to build
+# them; their three unity files compiled in 265 CPU-seconds, the one file of vmpp_test_unit in 147).
 execute_process(COMMAND ${CMAKE_COMMAND} -S ${SRC} -B ${BIN} ${_compiler} -DCMAKE_BUILD_TYPE= -DVMPP_SANITIZE=ON
                         -DVMPP_BUILD_BENCHMARKS=OFF -DVMPP_HEADER_CHECK=OFF -DVMPP_INSTALL=OFF -DCMAKE_UNITY_BUILD=ON
                 RESULT_VARIABLE rc OUTPUT_QUIET)
