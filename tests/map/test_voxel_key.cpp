@@ -33,6 +33,41 @@ TEMPLATE_TEST_CASE("voxel keys follow floor(p / size) against brute force", "[vo
   }
 }
 
+TEMPLATE_TEST_CASE("voxel keys equal std::floor of the quotient on and next to every face", "[voxel_key]", float,
+                   double) {
+  // voxelKeyOf floors by truncation; this holds it to std::floor(p / size) in double, bit for bit,
+  // where the two could differ: quotients at, just below and just above integers of either sign,
+  // signed zeros, and the range limits.
+  using S = TestType;
+  auto rng = vmpp_test::makeRng(52);
+  const auto reference = [](S p, S size) {
+    return static_cast<std::int32_t>(std::floor(static_cast<double>(p) / static_cast<double>(size)));
+  };
+  int compared = 0;
+  for (const double size : {0.1, 0.25, 0.5, 1.0, 3.0}) {
+    const S sz = S(size);
+    for (int i = 0; i < 4000; ++i) {
+      const double k = std::round(vmpp_test::uniform(rng, -1e6, 1e6) * (i % 2 ? 1.0 : 1e-4));
+      S p = S(k * size);
+      for (int step = 0; step < 3; ++step) p = std::nextafter(p, -std::numeric_limits<S>::infinity());
+      for (int step = 0; step < 7; ++step, p = std::nextafter(p, std::numeric_limits<S>::infinity())) {
+        const auto key = voxelKeyOf<S>(vmpp::Vec3<S>(p, -p, p), sz);
+        REQUIRE(key.has_value());
+        CHECK(key->x == reference(p, sz));
+        CHECK(key->y == reference(-p, sz));
+        CHECK(key->z == reference(p, sz));
+        ++compared;
+      }
+    }
+  }
+  CHECK(compared == 5 * 4000 * 7);
+  for (const S z : {S(0), -S(0), std::numeric_limits<S>::denorm_min(), -std::numeric_limits<S>::denorm_min()}) {
+    const auto key = voxelKeyOf<S>(vmpp::Vec3<S>(z, z, z), S(0.5));
+    REQUIRE(key.has_value());
+    CHECK(key->x == reference(z, S(0.5)));
+  }
+}
+
 TEST_CASE("voxel keys are exact at negative multiples of the voxel size", "[voxel_key]") {
   // The reference code truncates and then subtracts one for negatives, which is off by one here.
   for (int m = 1; m <= 1000; ++m) {

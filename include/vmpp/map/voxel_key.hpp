@@ -49,12 +49,21 @@ std::optional<VoxelKey> voxelKeyOf(const Vec3<Scalar>& p_world, Scalar voxel_siz
   // Plain scalars, no array of pointers into the key: the key stays in registers (an indexed
   // write-through forces it to memory and costs a store-forwarding stall on every query).
   const double size = static_cast<double>(voxel_size_m);
-  const double fx = std::floor(static_cast<double>(p_world.x()) / size);
-  const double fy = std::floor(static_cast<double>(p_world.y()) / size);
-  const double fz = std::floor(static_cast<double>(p_world.z()) / size);
-  constexpr double lim = static_cast<double>(kMaxVoxelKeyComponent);
-  if (!(std::abs(fx) <= lim && std::abs(fy) <= lim && std::abs(fz) <= lim)) return std::nullopt;  // also NaN
-  return VoxelKey{static_cast<std::int32_t>(fx), static_cast<std::int32_t>(fy), static_cast<std::int32_t>(fz)};
+  const double qx = static_cast<double>(p_world.x()) / size;
+  const double qy = static_cast<double>(p_world.y()) / size;
+  const double qz = static_cast<double>(p_world.z()) / size;
+  // floor(q) ∈ [−lim, lim] ⟺ −lim ≤ q < lim + 1; false for NaN. Tested before any conversion, so
+  // every conversion below is in range.
+  constexpr double lo = -static_cast<double>(kMaxVoxelKeyComponent);
+  constexpr double hi = static_cast<double>(kMaxVoxelKeyComponent) + 1.0;
+  if (!(qx >= lo && qx < hi && qy >= lo && qy < hi && qz >= lo && qz < hi)) return std::nullopt;
+  // floor as truncation minus one below a negative non-integer: equal to std::floor for every q in
+  // range, and a few instructions where std::floor without SSE4.1 (no -march) is a long sequence.
+  const auto floorToKey = [](double q) {
+    const auto t = static_cast<std::int32_t>(q);
+    return static_cast<std::int32_t>(t - static_cast<std::int32_t>(q < static_cast<double>(t)));
+  };
+  return VoxelKey{floorToKey(qx), floorToKey(qy), floorToKey(qz)};
 }
 
 /// Hasher for VoxelKey, for std::unordered_map<VoxelKey, T, VoxelKeyHash> and similar tables.
