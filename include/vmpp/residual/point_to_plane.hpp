@@ -49,19 +49,39 @@ struct ResidualSettings {
 ///   h = n̂ᵀ(R p_b + t − c) + δ/‖Ω‖,  ∂h/∂δθ = −n̂ᵀ R [p_b]×,  ∂h/∂δt = n̂ᵀ,  ∂h/∂p_world = n̂ᵀ.
 template <typename Scalar>
 struct PointToPlaneResidual {
-  Scalar h = Scalar(0);          ///< signed distance of the world point from the plane, m
-  Scalar variance = Scalar(0);   ///< σ_h² = J_plane Σ_plane J_planeᵀ + n̂ᵀ R Σ_pb Rᵀ n̂, m² (eq. 14)
-  Vec3<Scalar> normal_world = Vec3<Scalar>::UnitZ();  ///< n̂ of the matched plane
-  Vec3<Scalar> p_world = Vec3<Scalar>::Zero();
-  Eigen::Matrix<Scalar, 1, 6> J_pose = Eigen::Matrix<Scalar, 1, 6>::Zero();  ///< ∂h/∂[δθ δt]
-  Eigen::Matrix<Scalar, 1, 3> J_point_world = Eigen::Matrix<Scalar, 1, 3>::Zero();  ///< ∂h/∂p_world
-  Eigen::Matrix<Scalar, 1, 3> J_plane = Eigen::Matrix<Scalar, 1, 3>::Zero();  ///< ∂h/∂(a, b, δ)
+  /// Tag of the constructor that leaves every field unset, for storage that is written in full
+  /// before it is read (PointToPlaneMatcher::match): it skips ~24 stores that would be overwritten.
+  struct Unset {};
+
+  /// Every value zero, the normal +z, no plane.
+  PointToPlaneResidual() noexcept
+      : h(0),
+        variance(0),
+        normal_world(Vec3<Scalar>::UnitZ()),
+        p_world(Vec3<Scalar>::Zero()),
+        J_pose(Eigen::Matrix<Scalar, 1, 6>::Zero()),
+        J_point_world(Eigen::Matrix<Scalar, 1, 3>::Zero()),
+        J_plane(Eigen::Matrix<Scalar, 1, 3>::Zero()),
+        plane(nullptr),
+        father_id(0),
+        point_index(0),
+        converged_plane(false) {}
+  /// Every field unset (indeterminate until written).
+  explicit PointToPlaneResidual(Unset) noexcept {}
+
+  Scalar h;                      ///< signed distance of the world point from the plane, m
+  Scalar variance;               ///< σ_h² = J_plane Σ_plane J_planeᵀ + n̂ᵀ R Σ_pb Rᵀ n̂, m² (eq. 14)
+  Vec3<Scalar> normal_world;     ///< n̂ of the matched plane
+  Vec3<Scalar> p_world;
+  Eigen::Matrix<Scalar, 1, 6> J_pose;         ///< ∂h/∂[δθ δt]
+  Eigen::Matrix<Scalar, 1, 3> J_point_world;  ///< ∂h/∂p_world
+  Eigen::Matrix<Scalar, 1, 3> J_plane;        ///< ∂h/∂(a, b, δ)
   /// The matched plane, owned by the map and valid until its next insert: an optimiser can keep
   /// re-evaluating the residual against it (evaluate()) while the correspondence is fixed.
-  const Plane<Scalar>* plane = nullptr;
-  std::uint32_t father_id = 0;   ///< root voxel id of the plane (own voxel id for unconverged planes)
-  std::uint32_t point_index = 0; ///< index of the input point (batch form)
-  bool converged_plane = false;  ///< matched a converged voxel's father
+  const Plane<Scalar>* plane;
+  std::uint32_t father_id;       ///< root voxel id of the plane (own voxel id for unconverged planes)
+  std::uint32_t point_index;     ///< index of the input point (batch form)
+  bool converged_plane;          ///< matched a converged voxel's father
 };
 
 /// Point-to-plane residuals against a map it references (not owns).
@@ -91,8 +111,14 @@ class PointToPlaneMatcher {
   /// reported variance never includes it.
   std::optional<Residual> match(const Vector3& p_body, const Pose& T_world_body, const Matrix3& cov_body,
                                 const Matrix6* cov_pose = nullptr) const {
-    std::optional<Residual> r(std::in_place);
-    if (!matchInto(p_body, T_world_body, cov_body, *r, cov_pose)) r.reset();
+    // Built unset: matchInto writes every field but point_index when it succeeds, and a failure
+    // leaves nothing to read.
+    std::optional<Residual> r(std::in_place, typename Residual::Unset{});
+    if (matchInto(p_body, T_world_body, cov_body, *r, cov_pose)) {
+      r->point_index = 0;
+    } else {
+      r.reset();
+    }
     return r;
   }
 
