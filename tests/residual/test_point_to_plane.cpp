@@ -123,13 +123,17 @@ TEST_CASE("the gate is two-sided: points far in front of and behind the plane ar
   // Non-finite input gives no residual.
   CHECK_FALSE(matcher.match(Eigen::Vector3d(std::nan(""), 1, 1), I, cov).has_value());
   const Eigen::Vector3d p_near(4.2, 4.2, 0.1);
-  for (const double bad : {std::nan(""), std::numeric_limits<double>::infinity()}) {
-    Eigen::Matrix3d c = cov;
-    c(1, 2) = bad;
-    CHECK_FALSE(matcher.match(p_near, I, c).has_value());
+  // Each entry on its own, also those that meet a zero component of Rᵀn̂ (the floor's is (0, 0, 1)).
+  for (const double bad : {std::nan(""), std::numeric_limits<double>::infinity(), -std::numeric_limits<double>::infinity()}) {
+    for (int e = 0; e < 9; ++e) {
+      Eigen::Matrix3d c = cov;
+      c(e / 3, e % 3) = bad;
+      INFO("entry " << e << " = " << bad);
+      CHECK_FALSE(matcher.match(p_near, I, c).has_value());
+    }
   }
-  // Finite entries are valid input even where their absolute sum (the gate's screening bound)
-  // overflows: a point known only along the floor's normal still matches with its exact variance,
+  // Finite entries are valid input even near the type's limit, where a sum of their magnitudes
+  // would overflow: a point known only along the floor's normal still matches with its exact variance,
   Eigen::Matrix3d flat = cov;
   flat(0, 0) = flat(1, 1) = 0.9e308;
   const auto along_normal = matcher.match(p_near, I, flat);
@@ -289,8 +293,8 @@ void checkAgainstReference() {
     if (which == 1) w.x() = 0.13 + off;
     if (which == 2) w.y() = 3.77 + off;
     const vmpp::Vec3<Scalar> p_body = T.inverse() * w.cast<Scalar>();
-    // Covariances: positive definite of varied size, and some indefinite ones (bad input that the
-    // early gate test must not treat differently from the full evaluation).
+    // Covariances: positive definite of varied size, and some indefinite ones (bad input, which must
+    // give what the reference evaluation gives).
     Eigen::Matrix3d C = vmpp_test::randomSpd<3>(rng, 1e-6, 4e-2);
     if (i % 5 == 0) {
       C(0, 0) = -C(0, 0);

@@ -223,19 +223,16 @@ class PointToPlaneMatcher {
     const Matrix3& cov_body;
     const Matrix6* cov_pose;
     Scalar gate2;
-    Scalar cov_body_bound;  // Σ|Σ_b,ij| ≥ max over unit a of aᵀΣ_b a
   };
   /// matchInto for a body point whose world point, voxel key and voxel id (findVoxel) are already
   /// computed.
   bool matchPrepared(const Vector3& p_body, const Vector3& p_world, const VoxelKey& key, std::uint32_t voxel,
                      const Matrix3& R_world_body, const Matrix3& cov_body, Residual& out,
                      const Matrix6* cov_pose) const {
-    const Scalar cov_abs_sum = absSum(cov_body);
-    // Σ|Σ_ij| is finite when every entry is; only an infinite or NaN sum needs the entry-wise test
-    // (finite entries near the type's limit can overflow the sum, and still count as valid).
-    if (!std::isfinite(cov_abs_sum) && !cov_body.allFinite()) return false;
-    const Query q{p_body, R_world_body, p_world, cov_body, cov_pose, settings_.gate_sigma * settings_.gate_sigma,
-                  cov_abs_sum};
+    // A non-finite cov_body needs no test of its own: every entry enters aᵀΣ_b a multiplied by
+    // products of a (0·∞ is NaN too), so each candidate's variance is non-finite and consider()
+    // skips it.
+    const Query q{p_body, R_world_body, p_world, cov_body, cov_pose, settings_.gate_sigma * settings_.gate_sigma};
     Best best;
     consider(q, voxel, best, out);
     if (!best.found && settings_.search_neighbours) considerNeighbours(q, key, best, out);
@@ -260,10 +257,6 @@ class PointToPlaneMatcher {
     Eigen::Matrix<Scalar, 1, 3> J_plane;
     Scalar variance;
     const Scalar h = plane.signedDistanceAndVariance(q.p_world, variance, &J_plane);
-    // Early out: aᵀΣ_b a ≤ Σ|Σ_b,ij| for a unit a and any Σ_b (the sum bounds the spectral norm), so
-    // a point beyond the gate with that bound is beyond it with the exact variance; the result is
-    // the same as without the test. Not with a pose covariance, whose term is computed later.
-    if (!q.cov_pose && !(h * h < q.gate2 * (variance + q.cov_body_bound))) return;
     const Vector3 a = q.R.transpose() * plane.normal();
     variance += quadraticForm(q.cov_body, a(0), a(1), a(2));
     // A plane whose covariance has lost its meaning cannot give a likelihood: skip it.
@@ -304,14 +297,6 @@ class PointToPlaneMatcher {
       sum += col * J(j);
     }
     return sum;
-  }
-
-  /// Σ|C_ij| over the nine entries, as scalars (the covariance was just written element by element:
-  /// packet loads of it would not forward from those stores).
-  static Scalar absSum(const Matrix3& C) {
-    using std::abs;
-    return abs(C(0, 0)) + abs(C(1, 1)) + abs(C(2, 2)) + abs(C(0, 1)) + abs(C(1, 0)) + abs(C(0, 2)) +
-           abs(C(2, 0)) + abs(C(1, 2)) + abs(C(2, 1));
   }
 
   /// ∂h/∂[δθ δt] = [(p_b × a)ᵀ, n̂ᵀ] with a = Rᵀn̂, element by element (Eigen's packet path for a
