@@ -321,10 +321,21 @@ void checkAgainstReference() {
     CHECK(relativeError(got->J_plane.template cast<double>(), ref->J_plane.template cast<double>()) < 10 * tol);
     CHECK((got->normal_world - ref->normal_world).norm() <= tol);
     CHECK((got->p_world - ref->p_world).norm() <= tol * 10);
-    // matchInto gives the same and leaves its buffer alone when nothing matches.
+    // matchInto into a zeroed buffer gives the same, every field bit for bit: match() builds its
+    // residual unset, so a field that matchInto did not write would differ here.
     vmpp::PointToPlaneResidual<Scalar> into;
     REQUIRE(matcher.matchInto(p_body, T, cov, into, pose));
     CHECK(into.h == got->h);
+    CHECK(into.variance == got->variance);
+    CHECK(into.normal_world == got->normal_world);
+    CHECK(into.p_world == got->p_world);
+    CHECK(into.J_pose == got->J_pose);
+    CHECK(into.J_point_world == got->J_point_world);
+    CHECK(into.J_plane == got->J_plane);
+    CHECK(into.plane == got->plane);
+    CHECK(into.father_id == got->father_id);
+    CHECK(got->point_index == 0);
+    CHECK(into.converged_plane == got->converged_plane);
   }
   INFO(matched << " matched, " << indefinite << " indefinite covariances, " << with_pose << " with pose covariance");
   CHECK(matched > 1500);
