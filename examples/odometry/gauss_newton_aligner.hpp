@@ -57,18 +57,19 @@ inline void huberNormalEquations(const std::vector<vmpp::PointToPlaneResidual<do
   }
 }
 
-/// Aligns `cloud_body` to the map from the initial guess T_world_body.
+/// Aligns `cloud_body` to the map from the initial guess T_world_body. `residuals` is the matcher's
+/// output buffer, overwritten every iteration: pass the same vector on every call (a member of the
+/// odometry) and, once it has grown to a scan's size, alignment allocates nothing.
 template <typename Cloud>
 AlignResult alignToMap(const vmpp::PointToPlaneMatcher<double>& matcher, const Cloud& cloud_body,
-                       const vmpp::PointNoiseModeld& noise, const Eigen::Isometry3d& T_init,
-                       const AlignSettings& s = {}) {
+                       const vmpp::PointNoiseModeld& noise, const Eigen::Isometry3d& T_init, const AlignSettings& s,
+                       std::vector<vmpp::PointToPlaneResidual<double>>& residuals) {
   AlignResult res;
   res.T_world_body = T_init;
   Eigen::Matrix<double, 6, 6> prior = Eigen::Matrix<double, 6, 6>::Zero();
   prior.topLeftCorner<3, 3>().diagonal().setConstant(s.prior_rotation_sigma_rad * s.prior_rotation_sigma_rad);
   prior.bottomRightCorner<3, 3>().diagonal().setConstant(s.prior_translation_sigma_m * s.prior_translation_sigma_m);
   Eigen::Matrix<double, 6, 6> cov_gate = prior;
-  std::vector<vmpp::PointToPlaneResidual<double>> residuals;
   for (int it = 0; it < s.max_iterations; ++it) {
     res.iterations = it + 1;
     matcher.matchAll(cloud_body, res.T_world_body, noise, residuals, &cov_gate);
@@ -96,6 +97,15 @@ AlignResult alignToMap(const vmpp::PointToPlaneMatcher<double>& matcher, const C
     }
   }
   return res;
+}
+
+/// Same, with a buffer of its own (allocated on every call).
+template <typename Cloud>
+AlignResult alignToMap(const vmpp::PointToPlaneMatcher<double>& matcher, const Cloud& cloud_body,
+                       const vmpp::PointNoiseModeld& noise, const Eigen::Isometry3d& T_init,
+                       const AlignSettings& s = {}) {
+  std::vector<vmpp::PointToPlaneResidual<double>> residuals;
+  return alignToMap(matcher, cloud_body, noise, T_init, s, residuals);
 }
 
 }  // namespace vmpp_examples

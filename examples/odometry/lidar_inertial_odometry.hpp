@@ -141,7 +141,7 @@ class LidarInertialOdometry {
     const Matrix18d P_inv = P_.ldlt().solve(I18);
     NavState xk = x_;
     Matrix18d A = P_inv;
-    std::vector<vmpp::PointToPlaneResidual<double>> res;
+    std::vector<vmpp::PointToPlaneResidual<double>>& res = residuals_;  // reused: no allocation per scan
     for (int it = 0; it < s_.max_iterations; ++it) {
       out.iterations = it + 1;
       const Eigen::Matrix<double, 6, 6> cov_gate = A.ldlt().solve(I18).topLeftCorner<6, 6>();
@@ -227,6 +227,7 @@ class LidarInertialOdometry {
   std::vector<Pending> pending_;
   std::vector<Sample> states_;
   std::vector<Eigen::Vector3d> deskewed_;
+  std::vector<vmpp::PointToPlaneResidual<double>> residuals_;  ///< match buffer of the iterated update
   NavState x_;
   Matrix18d P_ = Matrix18d::Identity();
   double t_ = 0;

@@ -135,7 +135,7 @@ class LidarOdometry {
     return v[v.size() / 2];
   }
 
-  AlignResult coarseToFine(const std::vector<Eigen::Vector3d>& scan, Eigen::Isometry3d T, double widen) const {
+  AlignResult coarseToFine(const std::vector<Eigen::Vector3d>& scan, Eigen::Isometry3d T, double widen) {
     AlignSettings a = s_.align;
     a.max_iterations = std::min(s_.align.max_iterations, s_.coarse_iterations);
     a.converged_rotation_rad = 100 * s_.align.converged_rotation_rad;
@@ -145,14 +145,14 @@ class LidarOdometry {
       const double f = widen * double(std::size_t{1} << (L - l));
       a.prior_rotation_sigma_rad = s_.align.prior_rotation_sigma_rad * f;
       a.prior_translation_sigma_m = s_.align.prior_translation_sigma_m * f;
-      T = alignToMap(*coarse_matchers_[l], sparse_, noise_, T, a).T_world_body;
+      T = alignToMap(*coarse_matchers_[l], sparse_, noise_, T, a, residuals_).T_world_body;
     }
     AlignSettings fine = s_.align;
     if (L > 0) {
       fine.prior_rotation_sigma_rad *= s_.fine_prior_scale * widen;
       fine.prior_translation_sigma_m *= s_.fine_prior_scale * widen;
     }
-    return alignToMap(*fine_matcher_, scan, noise_, T, fine);
+    return alignToMap(*fine_matcher_, scan, noise_, T, fine, residuals_);
   }
 
   void insert(const std::vector<Eigen::Vector3d>& scan, const Eigen::Isometry3d& T,
@@ -170,6 +170,7 @@ class LidarOdometry {
   std::vector<Eigen::Isometry3d> poses_;
   std::vector<double> fractions_;
   std::vector<Eigen::Vector3d> sparse_;
+  std::vector<vmpp::PointToPlaneResidual<double>> residuals_;  ///< match buffer, reused by every alignment
 };
 
 }  // namespace vmpp_examples

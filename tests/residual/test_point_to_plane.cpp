@@ -187,6 +187,17 @@ TEST_CASE("batch and parallel matching equal per-point matching and reuse the bu
   const std::size_t n = matcher.matchAll(cloud, T, noise, batch);
   CHECK(batch.data() == data);  // no reallocation within capacity
   REQUIRE(n > 1000);
+  {
+    // An empty buffer is reserved to the cloud's size on the first call, then reused.
+    std::vector<vmpp::PointToPlaneResidual<double>> fresh;
+    REQUIRE(matcher.matchAll(cloud, T, noise, fresh) == n);
+    CHECK(fresh.capacity() >= cloud.size());
+    const auto* fresh_data = fresh.data();
+    Eigen::Isometry3d T2 = T;
+    T2.translation().z() -= 0.01;
+    matcher.matchAll(cloud, T2, noise, fresh);
+    CHECK(fresh.data() == fresh_data);
+  }
   std::size_t j = 0;
   for (std::size_t i = 0; i < cloud.size(); ++i) {
     const auto r = matcher.match(cloud[i], T, noise.sensorCovariance(cloud[i]));

@@ -134,8 +134,9 @@ class PointToPlaneMatcher {
   }
 
   /// Batch form: residuals of every point of `cloud_body` with covariances from `noise`, appended to
-  /// `out` after clearing it (its capacity is reused, so a caller-owned buffer allocates only when
-  /// it grows). point_index says which input point each residual belongs to. Returns out.size().
+  /// `out` after clearing it. `out` is reserved to the cloud's size up front, so it allocates at most
+  /// once per call and, when the caller keeps the buffer, only for a cloud larger than any before.
+  /// point_index says which input point each residual belongs to. Returns out.size().
   /// Faster per point than match() in a loop: it prefetches the map entries of coming points.
   template <typename Cloud>
   std::size_t matchAll(const Cloud& cloud_body, const Pose& T_world_body, const PointNoiseModel<Scalar>& noise,
@@ -150,6 +151,7 @@ class PointToPlaneMatcher {
                          const Matrix6* cov_pose = nullptr) const {
     using Traits = PointCloudTraits<Cloud>;
     out.clear();
+    if (end > begin) out.reserve(end - begin);
     Residual r;
     const Matrix3 R = T_world_body.linear();
     const Vector3 t = T_world_body.translation();
