@@ -2,11 +2,12 @@
 #pragma once
 
 #include <algorithm>
-#include <unordered_map>
+#include <cstdint>
 #include <vector>
 
 #include <Eigen/Core>
 
+#include <vmpp/map/voxel_hash_table.hpp>
 #include <vmpp/map/voxel_key.hpp>
 
 namespace vmpp_examples {
@@ -21,7 +22,11 @@ std::vector<Eigen::Vector3d> voxelGridDownsample(const std::vector<PointT>& pts,
     Eigen::Vector3d sum = Eigen::Vector3d::Zero();
     int n = 0;
   };
-  std::unordered_map<vmpp::VoxelKey, Cell, vmpp::VoxelKeyHash> cells;
+  // The map's own open-addressing table (key → cell index): one slot array and one cell vector,
+  // where a node-based std::unordered_map allocates once per occupied cell.
+  vmpp::VoxelHashTable index;
+  index.reserve(pts.size() / 4 + 1);
+  std::vector<Cell> cells;
   cells.reserve(pts.size() / 4 + 1);
   for (const auto& pf : pts) {
     const Eigen::Vector3d p = pf.template head<3>().template cast<double>();
@@ -30,13 +35,15 @@ std::vector<Eigen::Vector3d> voxelGridDownsample(const std::vector<PointT>& pts,
     if (r < min_range_m || r > max_range_m) continue;
     const auto k = vmpp::voxelKeyOf<double>(p, leaf_m);
     if (!k) continue;
-    Cell& c = cells[*k];
+    const auto [i, inserted] = index.insert(*k, static_cast<std::uint32_t>(cells.size()));
+    if (inserted) cells.emplace_back();
+    Cell& c = cells[i];
     c.sum += p;
     ++c.n;
   }
   std::vector<Eigen::Vector3d> out;
   out.reserve(cells.size());
-  for (const auto& kv : cells) out.push_back(kv.second.sum / kv.second.n);
+  for (const Cell& c : cells) out.push_back(c.sum / c.n);
   std::sort(out.begin(), out.end(), [](const auto& a, const auto& b) {
     return a.x() != b.x() ? a.x() < b.x() : (a.y() != b.y() ? a.y() < b.y() : a.z() < b.z());
   });
