@@ -16,3 +16,13 @@ target_link_libraries(vmpp_bench_match PRIVATE nanoflann::nanoflann)
 if(NOT CMAKE_BUILD_TYPE STREQUAL "Release" AND NOT CMAKE_CONFIGURATION_TYPES)
   message(STATUS "vmpp: benchmarks are configured without CMAKE_BUILD_TYPE=Release; figures will not be representative")
 endif()
+
+# Smoke runs under ctest: every benchmark runs once, at the smallest sizes where a full set would
+# take minutes (the 10^6 and 10^7-point maps), so that a benchmark that crashes or throws fails the
+# test suite instead of its next timing session. The figures of these runs mean nothing.
+if(VMPP_BUILD_TESTS)
+  add_test(NAME benchmark_smoke_plane COMMAND vmpp_bench_plane --benchmark_min_time=0.001)
+  add_test(NAME benchmark_smoke_match COMMAND vmpp_bench_match --benchmark_min_time=0.001)
+  add_test(NAME benchmark_smoke_voxel_map
+           COMMAND vmpp_bench_voxel_map --benchmark_min_time=0.001 "--benchmark_filter=/(10000|100000)/")
+endif()
