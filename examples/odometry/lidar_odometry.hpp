@@ -16,6 +16,7 @@
 #pragma once
 
 #include <algorithm>
+#include <chrono>
 #include <cstddef>
 #include <memory>
 #include <stdexcept>
@@ -68,6 +69,7 @@ struct ScanResult {
   int iterations = 0;            ///< fine-level iterations of the kept result
   bool retried = false;
   bool unsure = false;
+  double ms_insert = 0.0;  ///< wall time of inserting the scan into the maps (fine and coarse)
 };
 
 class LidarOdometry {
@@ -119,7 +121,9 @@ class LidarOdometry {
       out.inlier_fraction = 0.0;
     }
     // The first scan defines the world frame (identity, exact).
+    const auto t_insert = std::chrono::steady_clock::now();
     insert(scan_body, out.T_world_body, out.covariance);
+    out.ms_insert = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t_insert).count();
     poses_.push_back(out.T_world_body);
     return out;
   }

@@ -70,7 +70,7 @@ int main(int argc, char** argv) {
     if (single_resolution) lo.coarse_voxels_m.clear();
     vmpp_examples::LidarOdometry odom(lo);
     std::vector<Eigen::Isometry3d> est;
-    std::vector<double> ms_scan, ms_load, ms_down, ms_align;
+    std::vector<double> ms_scan, ms_load, ms_down, ms_register, ms_align, ms_insert;
     std::size_t unsure = 0, retried = 0;
     const std::size_t n = seq.scan_files.size();
     for (std::size_t i = 0; i < n; ++i) {
@@ -84,7 +84,9 @@ int main(int argc, char** argv) {
 
       t0 = Clock::now();
       const auto r = odom.process(scan);
-      ms_align.push_back(msSince(t0));
+      ms_register.push_back(msSince(t0));
+      ms_insert.push_back(r.ms_insert);
+      ms_align.push_back(ms_register.back() - r.ms_insert);
       unsure += r.unsure ? 1 : 0;
       retried += r.retried ? 1 : 0;
       const Eigen::Isometry3d& T = r.T_world_body;
@@ -117,7 +119,9 @@ int main(int argc, char** argv) {
     }
     js << ", \"ms_per_scan_median\": " << percentile(ms_scan, 0.5) << ", \"ms_per_scan_p95\": " << percentile(ms_scan, 0.95)
        << ", \"ms_load_median\": " << percentile(ms_load, 0.5) << ", \"ms_downsample_median\": " << percentile(ms_down, 0.5)
-       << ", \"ms_register_median\": " << percentile(ms_align, 0.5)
+       << ", \"ms_register_median\": " << percentile(ms_register, 0.5)
+       << ", \"ms_align_median\": " << percentile(ms_align, 0.5)
+       << ", \"ms_map_insert_median\": " << percentile(ms_insert, 0.5)
        << ", \"peak_rss_mb\": " << double(ru.ru_maxrss) / 1024.0 << ", \"fathers\": " << st.fathers
        << ", \"planar_voxels\": " << st.planar_voxels << ", \"unsure_scans\": " << unsure << ", \"retried_scans\": " << retried
        << ", \"merging\": " << (no_merging ? "false" : "true") << ", \"fusion\": \"" << fusion << "\"}";
