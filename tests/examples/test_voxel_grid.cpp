@@ -2,6 +2,7 @@
 // floor(p / leaf) to the sum and count of the cell's points, in input order.
 #include <catch2/catch.hpp>
 
+#include <algorithm>
 #include <cmath>
 #include <limits>
 #include <map>
