@@ -30,7 +30,9 @@ struct AlignSettings {
 
 struct AlignResult {
   Eigen::Isometry3d T_world_body = Eigen::Isometry3d::Identity();
-  Eigen::Matrix<double, 6, 6> covariance = Eigen::Matrix<double, 6, 6>::Identity();  ///< H⁻¹, [δθ δt]
+  /// [δθ δt]: H⁻¹ of the last step, or the prior (AlignSettings' sigmas) when no step was solved
+  /// (fewer than 6 residuals at the first iteration, or a singular H).
+  Eigen::Matrix<double, 6, 6> covariance = Eigen::Matrix<double, 6, 6>::Identity();
   int iterations = 0;
   std::size_t residuals = 0;       ///< residuals of the last iteration
   bool converged = false;
@@ -70,6 +72,7 @@ AlignResult alignToMap(const vmpp::PointToPlaneMatcher<double>& matcher, const C
   prior.topLeftCorner<3, 3>().diagonal().setConstant(s.prior_rotation_sigma_rad * s.prior_rotation_sigma_rad);
   prior.bottomRightCorner<3, 3>().diagonal().setConstant(s.prior_translation_sigma_m * s.prior_translation_sigma_m);
   Eigen::Matrix<double, 6, 6> cov_gate = prior;
+  res.covariance = prior;  // what is known of the pose until a step is solved
   for (int it = 0; it < s.max_iterations; ++it) {
     res.iterations = it + 1;
     matcher.matchAll(cloud_body, res.T_world_body, noise, residuals, &cov_gate);

@@ -69,6 +69,7 @@ struct ScanResult {
   int iterations = 0;            ///< fine-level iterations of the kept result
   bool retried = false;
   bool unsure = false;
+  bool aligned = false;  ///< the pose comes from alignment (not the first scan's, not an empty scan's prediction)
   double ms_insert = 0.0;  ///< wall time of inserting the scan into the maps (fine and coarse)
 };
 
@@ -86,17 +87,72 @@ class LidarOdometry {
     }
   }
 
-  /// Registers one body-frame scan (already down-sampled) and inserts it into the maps.
-  ScanResult process(const std::vector<Eigen::Vector3d>& scan_body) {
+  /// Registers one body-frame scan (already down-sampled) and inserts it into the maps, predicting
+  /// its pose by constant velocity (the motion between the last two scans). The first scan defines
+  /// the world frame: T_world_body = identity. The same as insert(scan_body, align(scan_body)).
+  ScanResult process(const std::vector<Eigen::Vector3d>& scan_body) { return insert(scan_body, align(scan_body)); }
+
+  /// Same, from a prediction of the caller's (wheel odometry, an IMU, GNSS, a pose-graph guess):
+  /// T_world_body_predicted replaces the constant-velocity prediction. The re-initialisation seeds
+  /// follow it: no motion since the last scan, and twice the predicted motion. For the first scan the
+  /// prediction is taken as its pose, which places the world frame (e.g. on a GNSS fix).
+  /// Throws std::invalid_argument for a non-finite or non-rigid prediction.
+  ScanResult process(const std::vector<Eigen::Vector3d>& scan_body, const Eigen::Isometry3d& T_world_body_predicted) {
+    return insert(scan_body, align(scan_body, T_world_body_predicted));
+  }
+
+  /// The registration half of process(): the pose, covariance and flags process() would give, with
+  /// the maps and the trajectory left as they are. Call it again on a corrected scan (e.g. de-skewed
+  /// with the motion it gave, as vmpp_lo does with per-point times), then insert() the scan to keep.
+  ScanResult align(const std::vector<Eigen::Vector3d>& scan_body) {
+    if (poses_.empty()) return alignFrom(scan_body, Eigen::Isometry3d::Identity(), Eigen::Isometry3d::Identity());
+    const Eigen::Isometry3d motion = lastMotion();
+    return alignFrom(scan_body, poses_.back() * motion, motion);
+  }
+
+  /// align() from the caller's prediction (see process()).
+  ScanResult align(const std::vector<Eigen::Vector3d>& scan_body, const Eigen::Isometry3d& T_world_body_predicted) {
+    const Eigen::Matrix3d R = T_world_body_predicted.linear();
+    if (!T_world_body_predicted.matrix().allFinite() ||
+        !(R.transpose() * R).isApprox(Eigen::Matrix3d::Identity(), 1e-6) || !(R.determinant() > 0))
+      throw std::invalid_argument("LidarOdometry: T_world_body_predicted is not a finite rigid transform");
+    const Eigen::Isometry3d motion =
+        poses_.empty() ? Eigen::Isometry3d::Identity() : Eigen::Isometry3d(poses_.back().inverse() * T_world_body_predicted);
+    return alignFrom(scan_body, T_world_body_predicted, motion);
+  }
+
+  /// The map half of process(): inserts scan_body at aligned.T_world_body with aligned.covariance
+  /// and appends the pose to the trajectory; `aligned` comes from align() for this scan (or from the
+  /// caller's own estimate). Returns it with ms_insert set.
+  ScanResult insert(const std::vector<Eigen::Vector3d>& scan_body, ScanResult aligned) {
+    if (aligned.aligned) fractions_.push_back(aligned.inlier_fraction);
+    const auto t_insert = std::chrono::steady_clock::now();
+    fine_->insert(scan_body, aligned.T_world_body, noise_, aligned.covariance);
+    for (auto& m : coarse_) m->insert(scan_body, aligned.T_world_body, noise_, aligned.covariance);
+    aligned.ms_insert = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t_insert).count();
+    poses_.push_back(aligned.T_world_body);
+    return aligned;
+  }
+
+  const vmpp::VoxelMapd& map() const { return *fine_; }
+  const std::vector<Eigen::Isometry3d>& poses() const { return poses_; }
+  const LidarOdometrySettings& settings() const { return s_; }
+  const vmpp::PointNoiseModeld& noise() const { return noise_; }
+
+ private:
+  /// align() from a predicted pose and the motion since the last pose it implies.
+  ScanResult alignFrom(const std::vector<Eigen::Vector3d>& scan_body, const Eigen::Isometry3d& T_world_body_predicted,
+                       const Eigen::Isometry3d& motion) {
     ScanResult out;
-    if (!poses_.empty() && !scan_body.empty()) {
+    if (poses_.empty()) {
+      // The first scan's pose is exact: it defines the map (zero covariance).
+      out.T_world_body = T_world_body_predicted;
+    } else if (!scan_body.empty()) {
       const Eigen::Isometry3d last = poses_.back();
-      const Eigen::Isometry3d motion =
-          poses_.size() >= 2 ? poses_[poses_.size() - 2].inverse() * last : Eigen::Isometry3d::Identity();
       sparse_.clear();
       for (std::size_t k = 0; k < scan_body.size(); k += s_.coarse_stride) sparse_.push_back(scan_body[k]);
 
-      AlignResult res = coarseToFine(scan_body, last * motion, 1.0);
+      AlignResult res = coarseToFine(scan_body, T_world_body_predicted, 1.0);
       double frac = double(res.residuals) / double(scan_body.size());
       if (!res.converged || (!fractions_.empty() && frac < s_.retry_inlier_ratio * median(fractions_))) {
         out.retried = true;
@@ -106,34 +162,26 @@ class LidarOdometry {
         }
         frac = double(res.residuals) / double(scan_body.size());
       }
-      fractions_.push_back(frac);
+      out.aligned = true;
       out.T_world_body = res.T_world_body;
       out.covariance = res.covariance;
       out.inlier_fraction = frac;
       out.iterations = res.iterations;
       out.unsure = !res.converged || frac < s_.unsure_inlier_fraction ||
                    res.relative_min_information < s_.unsure_relative_information;
-    } else if (!poses_.empty()) {  // empty scan: keep the constant-velocity prediction, flag it
-      const Eigen::Isometry3d motion =
-          poses_.size() >= 2 ? poses_[poses_.size() - 2].inverse() * poses_.back() : Eigen::Isometry3d::Identity();
-      out.T_world_body = poses_.back() * motion;
+    } else {  // empty scan: keep the prediction, flag it
+      out.T_world_body = T_world_body_predicted;
       out.unsure = true;
       out.inlier_fraction = 0.0;
     }
-    // The first scan defines the world frame (identity, exact).
-    const auto t_insert = std::chrono::steady_clock::now();
-    insert(scan_body, out.T_world_body, out.covariance);
-    out.ms_insert = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t_insert).count();
-    poses_.push_back(out.T_world_body);
     return out;
   }
 
-  const vmpp::VoxelMapd& map() const { return *fine_; }
-  const std::vector<Eigen::Isometry3d>& poses() const { return poses_; }
-  const LidarOdometrySettings& settings() const { return s_; }
-  const vmpp::PointNoiseModeld& noise() const { return noise_; }
+  /// Motion between the last two poses (identity before the second scan).
+  Eigen::Isometry3d lastMotion() const {
+    return poses_.size() >= 2 ? poses_[poses_.size() - 2].inverse() * poses_.back() : Eigen::Isometry3d::Identity();
+  }
 
- private:
   static double median(std::vector<double> v) {
     std::nth_element(v.begin(), v.begin() + static_cast<std::ptrdiff_t>(v.size() / 2), v.end());
     return v[v.size() / 2];
@@ -157,12 +205,6 @@ class LidarOdometry {
       fine.prior_translation_sigma_m *= s_.fine_prior_scale * widen;
     }
     return alignToMap(*fine_matcher_, scan, noise_, T, fine, residuals_);
-  }
-
-  void insert(const std::vector<Eigen::Vector3d>& scan, const Eigen::Isometry3d& T,
-              const Eigen::Matrix<double, 6, 6>& cov) {
-    fine_->insert(scan, T, noise_, cov);
-    for (auto& m : coarse_) m->insert(scan, T, noise_, cov);
   }
 
   LidarOdometrySettings s_;

@@ -1,0 +1,199 @@
+// LidarOdometry (examples/odometry/lidar_odometry.hpp) on simulated street scans: tracking against
+// the ground truth, a caller's prediction instead of constant velocity, align() leaving the maps and
+// the trajectory alone, empty scans, invalid predictions, and the covariance of a failed alignment.
+//
+// The scans are de-skewed with the true trajectory, so that what is measured is the front end alone.
+// Measured (street, spinning LiDAR, seed 1, scans 10–54: standing, then driving off; 0.3 m grid,
+// first scan on a 0.1 m grid): largest error 1.1 cm / 0.05° with constant velocity, 1.5 cm / 0.03°
+// from predictions 0.3 m and 2° off; the bounds are 3 cm and 0.08°. Started at 4 s instead, already
+// at 4.5 m/s, constant velocity begins from no motion and the first scans slide 1.7 m along the
+// street before the velocity is right: LiDAR-only, a wrong prediction along a weakly constrained
+// direction stays wrong.
+#include <catch2/catch.hpp>
+
+#include <cmath>
+#include <limits>
+#include <vector>
+
+#include "odometry/deskew.hpp"
+#include "odometry/lidar_odometry.hpp"
+#include "odometry/voxel_grid.hpp"
+#include "sim/simulator.hpp"
+
+namespace {
+
+struct Scans {
+  std::vector<std::vector<Eigen::Vector3d>> sparse;  ///< 0.3 m grid: what is aligned
+  std::vector<std::vector<Eigen::Vector3d>> dense;   ///< 0.1 m grid: the first scan's insert
+  std::vector<Eigen::Isometry3d> T_world_lidar;      ///< truth at each scan's end
+};
+
+std::vector<Eigen::Vector3d> grid(const std::vector<Eigen::Vector3d>& pts, double leaf) {
+  const auto d = vmpp_examples::voxelGridDownsample(pts, leaf, 0.5, 80.0);
+  return {d.begin(), d.end()};
+}
+
+/// Scans first … first + count − 1 of the simulated street, each de-skewed into the LiDAR frame at
+/// its end with the true trajectory.
+const Scans& streetScans() {
+  static const Scans scans = [] {
+    vmpp_sim::SimSettings ss;
+    ss.scene = "street";
+    ss.seed = 1;
+    vmpp_sim::Simulator sim(ss);
+    Scans out;
+    const std::size_t first = 10, count = 45;  // standing until 2.5 s, then driving off
+    for (std::size_t k = first; k < first + count; ++k) {
+      const vmpp_sim::SimulatedScan s = sim.scan(k);
+      const auto truth = [&](double t) { return Eigen::Isometry3d(sim.trajectory().pose(t) * ss.T_body_lidar); };
+      const Eigen::Isometry3d T_end = truth(s.t_end);
+      const auto body = vmpp_examples::deskew(s.points_lidar, s.dt_s, s.t_start, truth, T_end);
+      out.sparse.push_back(grid(body, 0.3));
+      out.dense.push_back(grid(body, 0.1));
+      out.T_world_lidar.push_back(T_end);
+    }
+    return out;
+  }();
+  return scans;
+}
+
+double angleDeg(const Eigen::Matrix3d& R) { return Eigen::AngleAxisd(R).angle() * 180.0 / 3.14159265358979323846; }
+
+Eigen::Isometry3d perturbation(double metres, double degrees, int k) {
+  const Eigen::Vector3d dir = Eigen::Vector3d(std::cos(1.3 * k), std::sin(1.3 * k), 0.3 * std::cos(0.7 * k)).normalized();
+  Eigen::Isometry3d P = Eigen::Isometry3d::Identity();
+  P.translation() = metres * dir;
+  P.linear() = vmpp::so3Exp<double>(degrees * 3.14159265358979323846 / 180.0 * dir.reverse());
+  return P;
+}
+
+}  // namespace
+
+TEST_CASE("LidarOdometry: tracks a simulated street drive with constant velocity", "[lidar_odometry][sim]") {
+  const Scans& s = streetScans();
+  vmpp_examples::LidarOdometry odom;
+  odom.insert(s.dense[0], odom.align(s.dense[0]));  // the first scan on a finer grid: the map's start
+  double worst_m = 0, worst_deg = 0;
+  for (std::size_t k = 1; k < s.sparse.size(); ++k) {
+    const auto r = odom.process(s.sparse[k]);
+    const Eigen::Isometry3d truth = s.T_world_lidar[0].inverse() * s.T_world_lidar[k];
+    const Eigen::Isometry3d E = truth.inverse() * r.T_world_body;
+    worst_m = std::max(worst_m, E.translation().norm());
+    worst_deg = std::max(worst_deg, angleDeg(E.linear()));
+    INFO("scan " << k << ": inliers " << r.inlier_fraction << ", error " << E.translation().norm() << " m");
+    CHECK(r.aligned);
+    CHECK_FALSE(r.unsure);
+  }
+  INFO("largest error " << worst_m * 100 << " cm, " << worst_deg << " deg");
+  CHECK(worst_m < 0.03);
+  CHECK(worst_deg < 0.08);
+  CHECK(odom.poses().size() == s.sparse.size());
+}
+
+TEST_CASE("LidarOdometry: a caller's prediction replaces constant velocity and places the world", "[lidar_odometry][sim]") {
+  const Scans& s = streetScans();
+  // The world frame of this run: the first scan's prediction, e.g. a GNSS fix.
+  Eigen::Isometry3d T_world_first = Eigen::Isometry3d::Identity();
+  T_world_first.translation() = Eigen::Vector3d(100, -20, 3);
+  T_world_first.linear() = vmpp::so3Exp<double>(Eigen::Vector3d(0.0, 0.0, 0.8));
+  vmpp_examples::LidarOdometry odom;
+  const auto r0 = odom.insert(s.dense[0], odom.align(s.dense[0], T_world_first));
+  CHECK(r0.T_world_body.isApprox(T_world_first));
+  CHECK_FALSE(r0.aligned);
+  CHECK(r0.covariance.isZero());  // the first pose defines the map
+  double worst_m = 0, worst_deg = 0;
+  for (std::size_t k = 1; k < s.sparse.size(); ++k) {
+    // Odometry of the caller's: the true motion since the last scan, 0.3 m and 2° off each time.
+    const Eigen::Isometry3d true_motion = s.T_world_lidar[k - 1].inverse() * s.T_world_lidar[k];
+    const Eigen::Isometry3d predicted = odom.poses().back() * true_motion * perturbation(0.3, 2.0, int(k));
+    const auto r = odom.process(s.sparse[k], predicted);
+    const Eigen::Isometry3d truth = T_world_first * s.T_world_lidar[0].inverse() * s.T_world_lidar[k];
+    const Eigen::Isometry3d E = truth.inverse() * r.T_world_body;
+    worst_m = std::max(worst_m, E.translation().norm());
+    worst_deg = std::max(worst_deg, angleDeg(E.linear()));
+    INFO("scan " << k << ": inliers " << r.inlier_fraction << ", error " << E.translation().norm() << " m");
+    CHECK_FALSE(r.unsure);
+  }
+  INFO("largest error " << worst_m * 100 << " cm, " << worst_deg << " deg");
+  CHECK(worst_m < 0.03);
+  CHECK(worst_deg < 0.08);
+
+  // A prediction that is not a rigid transform is refused, and nothing changes.
+  const std::size_t poses = odom.poses().size(), voxels = odom.map().stats().voxels;
+  Eigen::Isometry3d nan_pose = odom.poses().back();
+  nan_pose.translation().x() = std::numeric_limits<double>::quiet_NaN();
+  CHECK_THROWS_WITH(odom.process(s.sparse[1], nan_pose), Catch::Contains("T_world_body_predicted"));
+  Eigen::Isometry3d scaled = odom.poses().back();
+  scaled.linear() *= 1.01;
+  CHECK_THROWS_WITH(odom.align(s.sparse[1], scaled), Catch::Contains("not a finite rigid transform"));
+  CHECK(odom.poses().size() == poses);
+  CHECK(odom.map().stats().voxels == voxels);
+}
+
+TEST_CASE("LidarOdometry: align() leaves the maps and the trajectory alone; insert() keeps the scan", "[lidar_odometry][sim]") {
+  const Scans& s = streetScans();
+  vmpp_examples::LidarOdometry odom;
+  odom.insert(s.dense[0], odom.align(s.dense[0]));
+  odom.process(s.sparse[1]);
+  const auto before = odom.map().stats();
+  const auto a = odom.align(s.sparse[2]);
+  const auto b = odom.align(s.sparse[2]);
+  CHECK(a.aligned);
+  CHECK(a.T_world_body.isApprox(b.T_world_body, 0.0));  // bit for bit: nothing it reads has changed
+  CHECK(a.covariance == b.covariance);
+  CHECK(odom.poses().size() == 2);
+  CHECK(odom.map().stats().voxels == before.voxels);
+  CHECK(odom.map().stats().planar_voxels == before.planar_voxels);
+  CHECK(odom.map().stats().points_held == before.points_held);
+  const auto kept = odom.insert(s.sparse[2], a);
+  CHECK(odom.poses().size() == 3);
+  CHECK(odom.poses().back().isApprox(a.T_world_body, 0.0));
+  CHECK(kept.ms_insert >= 0.0);
+  CHECK(odom.map().stats().voxels > before.voxels);
+  // process() is align() then insert(): a second odometry fed the same scans ends on the same pose.
+  vmpp_examples::LidarOdometry twin;
+  twin.insert(s.dense[0], twin.align(s.dense[0]));
+  twin.process(s.sparse[1]);
+  const auto p = twin.process(s.sparse[2]);
+  CHECK(p.T_world_body.isApprox(a.T_world_body, 0.0));
+}
+
+TEST_CASE("LidarOdometry: an empty scan keeps the prediction and is flagged", "[lidar_odometry][sim]") {
+  const Scans& s = streetScans();
+  vmpp_examples::LidarOdometry odom;
+  odom.insert(s.dense[0], odom.align(s.dense[0]));
+  odom.process(s.sparse[1]);
+  odom.process(s.sparse[2]);
+  const std::size_t voxels = odom.map().stats().voxels;
+  const Eigen::Isometry3d expected = odom.poses()[2] * (odom.poses()[1].inverse() * odom.poses()[2]);
+  const auto r = odom.process({});
+  CHECK(r.unsure);
+  CHECK_FALSE(r.aligned);
+  CHECK(r.inlier_fraction == 0.0);
+  CHECK(r.T_world_body.isApprox(expected, 1e-12));
+  CHECK(odom.map().stats().voxels == voxels);
+  CHECK(odom.poses().size() == 4);
+}
+
+TEST_CASE("LidarOdometry: a scan that matches nothing reports the prior, not an information it lacks", "[lidar_odometry]") {
+  // The map: a floor patch; the scan: points 200 m away, in no voxel of the map.
+  std::vector<Eigen::Vector3d> floor, far;
+  for (int i = 0; i < 60; ++i)
+    for (int j = 0; j < 60; ++j) {
+      floor.emplace_back(0.05 * i, 0.05 * j, -1.5);
+      far.emplace_back(200.0 + 0.05 * i, 0.05 * j, 3.0);
+    }
+  vmpp_examples::LidarOdometrySettings settings;
+  vmpp_examples::LidarOdometry odom(settings);
+  odom.process(floor);
+  const auto r = odom.align(far);
+  CHECK(r.unsure);
+  CHECK(r.aligned);
+  // The fine level's prior: AlignSettings' sigmas scaled by fine_prior_scale (no H was solved).
+  const double sr = settings.align.prior_rotation_sigma_rad * settings.fine_prior_scale;
+  const double st = settings.align.prior_translation_sigma_m * settings.fine_prior_scale;
+  Eigen::Matrix<double, 6, 1> expected;
+  expected << sr * sr, sr * sr, sr * sr, st * st, st * st, st * st;
+  CHECK(r.covariance.diagonal().isApprox(expected));
+  CHECK((r.covariance - Eigen::Matrix<double, 6, 6>(r.covariance.diagonal().asDiagonal())).isZero());
+}
