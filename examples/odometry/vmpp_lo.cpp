@@ -34,7 +34,7 @@ using vmpp_examples::percentile;
 int main(int argc, char** argv) {
   CLI::App app{"vmpp_lo: LiDAR-only odometry on the vmpp mergeable voxel map"};
   std::string kitti_dir, poses_path, out_path, summary_path, fusion = "exact";
-  double leaf_m = 0.3, min_range_m = 0.5, max_range_m = 80.0;
+  double leaf_m = 0.3, first_leaf_m = 0.1, min_range_m = 0.5, max_range_m = 80.0;
   vmpp_examples::LidarOdometrySettings lo;
   auto& map_settings = lo.map;
   auto& align = lo.align;
@@ -44,6 +44,10 @@ int main(int argc, char** argv) {
   app.add_option("--out", out_path, "write the estimated trajectory (TUM format)");
   app.add_option("--summary", summary_path, "also write the JSON summary to this file");
   app.add_option("--downsample", leaf_m, "voxel-grid leaf for each scan, m")->check(CLI::PositiveNumber);
+  app.add_option("--first-scan-downsample", first_leaf_m,
+                 "voxel-grid leaf for the first scan, m: it starts the map alone, so it is inserted finer than "
+                 "--downsample for the second scan to find planes")
+      ->check(CLI::PositiveNumber);
   app.add_option("--min-range", min_range_m, "drop returns closer than this, m")->check(CLI::NonNegativeNumber);
   app.add_option("--max-range", max_range_m, "drop returns farther than this, m")->check(CLI::PositiveNumber);
   app.add_option("--voxel-size", map_settings.voxel_size_m, "map voxel size, m")->check(CLI::PositiveNumber);
@@ -79,7 +83,9 @@ int main(int argc, char** argv) {
       const auto raw = vmpp_examples::readKittiBin(seq.scan_files[i]);
       ms_load.push_back(msSince(t0));
       t0 = Clock::now();
-      const auto scan = vmpp_examples::voxelGridDownsample(raw, leaf_m, min_range_m, max_range_m);
+      // The first scan is the whole map the second is aligned to: on the coarser grid most of its
+      // 0.5 m voxels hold fewer than the 5 points a plane needs.
+      const auto scan = vmpp_examples::voxelGridDownsample(raw, i == 0 ? first_leaf_m : leaf_m, min_range_m, max_range_m);
       ms_down.push_back(msSince(t0));
 
       t0 = Clock::now();

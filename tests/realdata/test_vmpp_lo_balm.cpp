@@ -1,9 +1,11 @@
 // Real data: vmpp_lo, with its defaults, on balm_dev (40 hand-held scans at 2 Hz, turning 10°–30°
 // between scans from scan 22 on).
 //
-// Measured (2-core EPYC VM, Release): ATE RMSE 0.0115 m, RPE 0.0042 m, 1 of 40 scans retried
-// (scan 32, after a 7.6° step comes a 22.9° one), 1 unsure (scan 1, aligned to the map of one scan).
-// Single-resolution alignment (--single-resolution) loses track from scan 25: ATE 0.52 m.
+// Measured (2-core EPYC VM, Release): ATE RMSE 0.0114 m, RPE 0.0040 m, no scan retried or unsure.
+// Before the first scan went into the map on the finer grid (--first-scan-downsample), the second
+// scan, aligned to a map of one 0.3 m-grid scan, was unsure (inliers 0.09, now 0.67) and scan 32
+// (a 22.9° turn after a 7.6° step) needed the re-initialisation. Single-resolution alignment
+// (--single-resolution) loses track from scan 25: ATE 0.88 m.
 // The bound below, 0.02 m, is the issue's stretch target and 1.7× the measurement; a run that loses
 // track at any turn is ≥ 0.1 m.
 #include <catch2/catch.hpp>
@@ -40,7 +42,7 @@ TEST_CASE("vmpp_lo on balm_dev: ATE RMSE <= 0.02 m with the default settings", "
   const double ate = jsonNumber(json, "ate_rmse_m");
   WARN("balm_dev ATE RMSE " << ate << " m, median " << jsonNumber(json, "ms_per_scan_median") << " ms/scan");
   CHECK(ate <= 0.02);
-  CHECK(jsonNumber(json, "rpe_rmse_m") <= 0.01);  // measured 0.0042
+  CHECK(jsonNumber(json, "rpe_rmse_m") <= 0.01);  // measured 0.0040
   CHECK(jsonNumber(json, "fathers") > 0);
-  CHECK(jsonNumber(json, "unsure_scans") <= 2);   // measured 1 (the second scan, against a one-scan map)
+  CHECK(jsonNumber(json, "unsure_scans") <= 1);   // measured 0 (1 with the first scan on the 0.3 m grid)
 }
