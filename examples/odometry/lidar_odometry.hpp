@@ -107,7 +107,7 @@ class LidarOdometry {
   ScanResult align(const std::vector<Eigen::Vector3d>& scan_body) {
     if (poses_.empty()) return alignFrom(scan_body, Eigen::Isometry3d::Identity(), Eigen::Isometry3d::Identity());
     const Eigen::Isometry3d motion = lastMotion();
-    return alignFrom(scan_body, poses_.back() * motion, motion);
+    return alignFrom(scan_body, rigid(poses_.back() * motion), motion);
   }
 
   /// align() from the caller's prediction (see process()).
@@ -156,7 +156,7 @@ class LidarOdometry {
       double frac = double(res.residuals) / double(scan_body.size());
       if (!res.converged || (!fractions_.empty() && frac < s_.retry_inlier_ratio * median(fractions_))) {
         out.retried = true;
-        for (const Eigen::Isometry3d& seed : {last, Eigen::Isometry3d(last * motion * motion)}) {
+        for (const Eigen::Isometry3d& seed : {last, rigid(last * motion * motion)}) {
           AlignResult r = coarseToFine(scan_body, seed, 2.0);
           if (r.converged && r.residuals > res.residuals) res = r;
         }
@@ -174,6 +174,16 @@ class LidarOdometry {
       out.unsure = true;
       out.inlier_fraction = 0.0;
     }
+    return out;
+  }
+
+  /// T with its rotation made orthonormal again. Products of poses drift from SO(3) by rounding,
+  /// and while scans fail to align (nothing re-orthonormalises them) the constant-velocity
+  /// prediction compounds that drift scan after scan: 2e-6 after 30 failed scans of a simulated
+  /// corridor, when align(scan, T) refused the pose.
+  static Eigen::Isometry3d rigid(const Eigen::Isometry3d& T) {
+    Eigen::Isometry3d out = T;
+    out.linear() = Eigen::Quaterniond(T.linear()).normalized().toRotationMatrix();
     return out;
   }
 
@@ -197,7 +207,12 @@ class LidarOdometry {
       const double f = widen * double(std::size_t{1} << (L - l));
       a.prior_rotation_sigma_rad = s_.align.prior_rotation_sigma_rad * f;
       a.prior_translation_sigma_m = s_.align.prior_translation_sigma_m * f;
-      T = alignToMap(*coarse_matchers_[l], sparse_, noise_, T, a, residuals_).T_world_body;
+      // A level whose last normal equations were degenerate moved the pose on nothing (a coarse
+      // voxel can hold two surfaces where a fine one holds one, and then hardly any coarse voxel
+      // has a plane): keep the pose it started from. The test is the one that flags a scan unsure.
+      const AlignResult level = alignToMap(*coarse_matchers_[l], sparse_, noise_, T, a, residuals_);
+      if (level.residuals >= 6 && level.relative_min_information >= s_.unsure_relative_information)
+        T = level.T_world_body;
     }
     AlignSettings fine = s_.align;
     if (L > 0) {

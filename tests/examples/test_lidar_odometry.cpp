@@ -196,4 +196,20 @@ TEST_CASE("LidarOdometry: a scan that matches nothing reports the prior, not an 
   expected << sr * sr, sr * sr, sr * sr, st * st, st * st, st * st;
   CHECK(r.covariance.diagonal().isApprox(expected));
   CHECK((r.covariance - Eigen::Matrix<double, 6, 6>(r.covariance.diagonal().asDiagonal())).isZero());
+
+  // Scan after scan that matches nothing: the constant-velocity prediction (a turn of 0.1 rad and
+  // 0.5 m per scan, set by a second scan placed by the caller) composes poses with no alignment to
+  // re-orthonormalise them; the poses stay rigid. (Without LidarOdometry::rigid the rounding drift
+  // compounds: 2e-6 after 30 such scans of a simulated corridor, and the pose was refused.)
+  Eigen::Isometry3d step = Eigen::Isometry3d::Identity();
+  step.linear() = vmpp::so3Exp<double>(Eigen::Vector3d(0.02, -0.03, 0.1));
+  step.translation() = Eigen::Vector3d(0.5, 0.1, 0.0);
+  odom.process(far, odom.poses().back() * step);
+  for (int k = 0; k < 60; ++k) {
+    const auto lost = odom.process(far);
+    CHECK(lost.unsure);
+  }
+  const Eigen::Matrix3d R = odom.poses().back().linear();
+  CHECK((R.transpose() * R - Eigen::Matrix3d::Identity()).norm() < 1e-12);
+  CHECK_NOTHROW(odom.align(far, odom.poses().back()));
 }
