@@ -66,6 +66,16 @@ foreach(_case "missing|${_bad}/no_such_folder|no_such_folder: no such folder"
   set_tests_properties(vmpp_lo_bad_input_${_name} PROPERTIES FIXTURES_REQUIRED bad_kitti)
 endforeach()
 
+# vmpp_lo on the simulator, in memory (per-point times: each sweep de-skewed by its motion), its
+# defaults, the first 20 s of the forest with the spinning LiDAR: measured ATE 0.0054 m, no scan
+# unsure; the bound is ATE < 0.02 m. Where vmpp_lo does not hold yet (corridor, rosette): README.
+add_test(NAME vmpp_lo_sim_forest COMMAND vmpp_lo --scene forest --duration 20)
+set_tests_properties(vmpp_lo_sim_forest PROPERTIES PASS_REGULAR_EXPRESSION "\"scans\": 200, \"ate_rmse_m\": 0\\.0[01]")
+add_test(NAME vmpp_lo_needs_input COMMAND ${CMAKE_COMMAND} "-DCMD=$<TARGET_FILE:vmpp_lo>"
+                                          "-DEXPECT=give --kitti DIR or --scene NAME" -P ${CMAKE_CURRENT_SOURCE_DIR}/cmake/expect_failure.cmake)
+add_test(NAME vmpp_lo_kitti_or_scene COMMAND ${CMAKE_COMMAND} "-DCMD=$<TARGET_FILE:vmpp_lo>;--kitti;x;--scene;street"
+                                          "-DEXPECT=excludes" -P ${CMAKE_CURRENT_SOURCE_DIR}/cmake/expect_failure.cmake)
+
 # vmpp_sim writes a sequence that vmpp_lio --kitti reads back; broken copies give clear errors.
 set(_sim "${CMAKE_CURRENT_BINARY_DIR}/sim_sequence")
 add_test(NAME vmpp_sim_write COMMAND vmpp_sim --scene corridor --duration 8 --out ${_sim}/good)

@@ -1,9 +1,11 @@
 // vmpp_lo — LiDAR-only odometry on the vmpp map: voxel-grid down-sampling, constant-velocity
 // prediction, iterated Gauss–Newton on the residual API with re-matching, map insert of the scan
-// with its pose covariance. Reads the KITTI odometry layout; prints a progress line while it runs
+// with its pose covariance. Reads the KITTI odometry layout, or simulates a scene in memory (with
+// per-point times, so each sweep is de-skewed by its motion); prints a progress line while it runs
 // and, as its last line, a one-line JSON summary.
 //
 //   vmpp_lo --kitti DIR [--poses FILE] [--out TRAJ.tum] [--summary FILE.json] [settings…]
+//   vmpp_lo --scene corridor|street|forest|dynamic [--lidar spinning|rosette] [--seed N] [settings…]
 #include <sys/resource.h>
 
 #include <algorithm>
@@ -24,8 +26,10 @@
 #include "datasets/kitti.hpp"
 #include "datasets/trajectory.hpp"
 #include "odometry/app_support.hpp"
+#include "odometry/deskew.hpp"
 #include "odometry/lidar_odometry.hpp"
 #include "odometry/voxel_grid.hpp"
+#include "sim/simulator.hpp"
 
 using vmpp_examples::Clock;
 using vmpp_examples::msSince;
@@ -33,14 +37,32 @@ using vmpp_examples::percentile;
 
 int main(int argc, char** argv) {
   CLI::App app{"vmpp_lo: LiDAR-only odometry on the vmpp mergeable voxel map"};
-  std::string kitti_dir, poses_path, out_path, summary_path, fusion = "exact";
+  std::string kitti_dir, poses_path, out_path, summary_path, fusion = "exact", scene, lidar = "spinning";
+  unsigned seed = 1;
+  double duration_s = 0;
+  int deskew_passes = 2;
   double leaf_m = 0.3, first_leaf_m = 0.1, min_range_m = 0.5, max_range_m = 80.0;
   vmpp_examples::LidarOdometrySettings lo;
   auto& map_settings = lo.map;
   auto& align = lo.align;
   bool no_merging = false, verbose = false, single_resolution = false;
-  app.add_option("--kitti", kitti_dir, "folder with velodyne/*.bin (and optionally poses.txt, times.txt)")->required();
-  app.add_option("--poses", poses_path, "reference poses (KITTI format) for ATE/RPE; default DIR/poses.txt if present");
+  auto* kitti_opt = app.add_option("--kitti", kitti_dir, "folder with velodyne/*.bin (and optionally poses.txt, times.txt)");
+  app.add_option("--poses", poses_path, "reference poses (KITTI format) for ATE/RPE; default DIR/poses.txt if present")
+      ->needs(kitti_opt);
+  auto* scene_opt = app.add_option("--scene", scene, "simulate this scene in memory instead (ground truth for ATE/RPE)")
+                        ->check(CLI::IsMember({"corridor", "street", "forest", "dynamic"}))
+                        ->excludes(kitti_opt);
+  app.add_option("--lidar", lidar, "simulated LiDAR: spinning or rosette")
+      ->check(CLI::IsMember({"spinning", "rosette"}))
+      ->needs(scene_opt);
+  app.add_option("--seed", seed, "simulation seed")->needs(scene_opt);
+  app.add_option("--duration", duration_s, "simulate only the first seconds (0: the whole path)")
+      ->check(CLI::NonNegativeNumber)
+      ->needs(scene_opt);
+  app.add_option("--deskew-passes", deskew_passes,
+                 "with per-point times (--scene): align each sweep this often, de-skewed first by the last motion, "
+                 "then by the motion the previous pass found")
+      ->check(CLI::Range(1, 10));
   app.add_option("--out", out_path, "write the estimated trajectory (TUM format)");
   app.add_option("--summary", summary_path, "also write the JSON summary to this file");
   app.add_option("--downsample", leaf_m, "voxel-grid leaf for each scan, m")->check(CLI::PositiveNumber);
@@ -64,33 +86,89 @@ int main(int argc, char** argv) {
       ->check(CLI::IsMember({"exact", "information", "trace"}));
   app.add_flag("--verbose", verbose, "one diagnostic line per scan on stderr");
   CLI11_PARSE(app, argc, argv);
+  if (kitti_dir.empty() && scene.empty()) {
+    std::fprintf(stderr, "vmpp_lo: give --kitti DIR or --scene NAME (see --help)\n");
+    return 2;
+  }
 
   try {
     map_settings.merging = !no_merging;
     map_settings.fusion = fusion == "exact" ? vmpp::FusionMode::kExact
                           : fusion == "information" ? vmpp::FusionMode::kInformation
                                                     : vmpp::FusionMode::kTrace;
-    const auto seq = vmpp_examples::openKittiSequence(kitti_dir, poses_path);
+    // The scans: KITTI bins from disk, or sweeps simulated on demand with per-point times.
+    vmpp_examples::KittiSequence seq;
+    std::unique_ptr<vmpp_sim::Simulator> sim;
+    vmpp_sim::SimSettings ss;
+    if (!kitti_dir.empty()) {
+      seq = vmpp_examples::openKittiSequence(kitti_dir, poses_path);
+    } else {
+      ss.scene = scene;
+      ss.lidar = vmpp_sim::lidarTypeFromName(lidar);
+      ss.seed = seed;
+      ss.duration_s = duration_s;
+      sim = std::make_unique<vmpp_sim::Simulator>(ss);
+    }
+    const std::size_t n = sim ? sim->scanCount() : seq.scan_files.size();
     if (single_resolution) lo.coarse_voxels_m.clear();
     vmpp_examples::LidarOdometry odom(lo);
-    std::vector<Eigen::Isometry3d> est;
-    std::vector<double> ms_scan, ms_load, ms_down, ms_register, ms_align, ms_insert;
+    std::vector<Eigen::Isometry3d> est, ref = seq.poses;
+    std::vector<double> times = seq.times, ms_scan, ms_load, ms_down, ms_register, ms_align, ms_insert;
     std::size_t unsure = 0, retried = 0;
-    const std::size_t n = seq.scan_files.size();
+    Eigen::Isometry3d T_first_lidar = Eigen::Isometry3d::Identity();  // simulated: the world is the first sweep's end
     for (std::size_t i = 0; i < n; ++i) {
       const auto t_scan = Clock::now();
       auto t0 = Clock::now();
-      const auto raw = vmpp_examples::readKittiBin(seq.scan_files[i]);
+      std::vector<Eigen::Vector3f> raw;
+      std::vector<float> dt_s;
+      double period_s = 0;
+      if (sim) {
+        vmpp_sim::SimulatedScan sweep = sim->scan(i);
+        raw = std::move(sweep.points_lidar);
+        dt_s = std::move(sweep.dt_s);
+        period_s = sweep.t_end - sweep.t_start;
+        const Eigen::Isometry3d T_world_lidar = sim->trajectory().pose(sweep.t_end) * ss.T_body_lidar;
+        if (i == 0) T_first_lidar = T_world_lidar;
+        ref.push_back(T_first_lidar.inverse() * T_world_lidar);
+        times.push_back(sweep.t_end);
+      } else {
+        raw = vmpp_examples::readKittiBin(seq.scan_files[i]);
+      }
       ms_load.push_back(msSince(t0));
-      t0 = Clock::now();
       // The first scan is the whole map the second is aligned to: on the coarser grid most of its
       // 0.5 m voxels hold fewer than the 5 points a plane needs.
-      const auto scan = vmpp_examples::voxelGridDownsample(raw, i == 0 ? first_leaf_m : leaf_m, min_range_m, max_range_m);
-      ms_down.push_back(msSince(t0));
+      const double leaf = i == 0 ? first_leaf_m : leaf_m;
+      const auto prepare = [&](const Eigen::Isometry3d* motion) {
+        const auto t_prep = Clock::now();
+        const auto pts = motion ? vmpp_examples::voxelGridDownsample(
+                                      vmpp_examples::deskewConstantMotion(raw, dt_s, period_s, *motion), leaf,
+                                      min_range_m, max_range_m)
+                                : vmpp_examples::voxelGridDownsample(raw, leaf, min_range_m, max_range_m);
+        ms_down.back() += msSince(t_prep);
+        return std::vector<Eigen::Vector3d>(pts.begin(), pts.end());
+      };
+      ms_down.push_back(0.0);
+      // De-skew (per-point times only): first by the motion of the last two poses, then by the
+      // motion each pass of alignment gives for this sweep.
+      const bool deskew = !dt_s.empty() && period_s > 0;
+      const auto& poses = odom.poses();
+      Eigen::Isometry3d motion =
+          poses.size() >= 2 ? Eigen::Isometry3d(poses[poses.size() - 2].inverse() * poses.back()) : Eigen::Isometry3d::Identity();
+      std::vector<Eigen::Vector3d> scan = prepare(deskew ? &motion : nullptr);
 
       t0 = Clock::now();
-      const auto r = odom.process(scan);
-      ms_register.push_back(msSince(t0));
+      double ms_prepare_in_register = 0;
+      vmpp_examples::ScanResult r = odom.align(scan);
+      // Only a motion the alignment is sure of is worth de-skewing by.
+      for (int pass = 1; deskew && r.aligned && !r.unsure && pass < deskew_passes; ++pass) {
+        motion = poses.back().inverse() * r.T_world_body;
+        const double before = ms_down.back();
+        scan = prepare(&motion);
+        ms_prepare_in_register += ms_down.back() - before;
+        r = odom.align(scan, r.T_world_body);
+      }
+      r = odom.insert(scan, r);
+      ms_register.push_back(msSince(t0) - ms_prepare_in_register);
       ms_insert.push_back(r.ms_insert);
       ms_align.push_back(ms_register.back() - r.ms_insert);
       unsure += r.unsure ? 1 : 0;
@@ -107,7 +185,6 @@ int main(int argc, char** argv) {
     std::fprintf(stderr, "\n");
 
     if (!out_path.empty()) {
-      std::vector<double> times = seq.times;
       if (times.empty())
         for (std::size_t i = 0; i < n; ++i) times.push_back(double(i));
       vmpp_examples::writeTum(out_path, times, est);
@@ -119,9 +196,12 @@ int main(int argc, char** argv) {
     js.setf(std::ios::fixed);
     js.precision(4);
     js << "{\"scans\": " << n;
-    if (!seq.poses.empty() && n >= 3) {
-      js << ", \"ate_rmse_m\": " << vmpp_examples::computeAte(est, seq.poses).rmse_m;
-      js << ", \"rpe_rmse_m\": " << vmpp_examples::computeRpe(est, seq.poses).translation_rmse_m;
+    if (!ref.empty() && n >= 3) {
+      js << ", \"ate_rmse_m\": " << vmpp_examples::computeAte(est, ref).rmse_m;
+      js << ", \"rpe_rmse_m\": " << vmpp_examples::computeRpe(est, ref).translation_rmse_m;
+      // Where the run ends, against the reference, both taken relative to their first pose.
+      const Eigen::Isometry3d E = (ref.front().inverse() * ref.back()).inverse() * (est.front().inverse() * est.back());
+      js << ", \"end_error_m\": " << E.translation().norm();
     }
     js << ", \"ms_per_scan_median\": " << percentile(ms_scan, 0.5) << ", \"ms_per_scan_p95\": " << percentile(ms_scan, 0.95)
        << ", \"ms_load_median\": " << percentile(ms_load, 0.5) << ", \"ms_downsample_median\": " << percentile(ms_down, 0.5)
@@ -130,7 +210,9 @@ int main(int argc, char** argv) {
        << ", \"ms_map_insert_median\": " << percentile(ms_insert, 0.5)
        << ", \"peak_rss_mb\": " << double(ru.ru_maxrss) / 1024.0 << ", \"fathers\": " << st.fathers
        << ", \"planar_voxels\": " << st.planar_voxels << ", \"unsure_scans\": " << unsure << ", \"retried_scans\": " << retried
-       << ", \"merging\": " << (no_merging ? "false" : "true") << ", \"fusion\": \"" << fusion << "\"}";
+       << ", \"merging\": " << (no_merging ? "false" : "true") << ", \"fusion\": \"" << fusion << "\"";
+    if (sim) js << ", \"scene\": \"" << scene << "\", \"lidar\": \"" << lidar << "\", \"deskew_passes\": " << deskew_passes;
+    js << "}";
     if (!summary_path.empty()) {
       std::ofstream sf(summary_path);
       sf << js.str() << '\n';

@@ -247,6 +247,64 @@ TEST_CASE("De-skew with the true trajectory puts a moving sweep back on the scen
   CHECK(worst_rigid > 0.05);
 }
 
+TEST_CASE("De-skew by constant motion: exact under its model, and better than none on the simulated street", "[sim][deskew]") {
+  // 1. Under the model: the body moves from the previous end frame at a constant rate w and a
+  //    velocity u constant in that frame, X_prev(t) = (Exp(w t), u t); the points are generated
+  //    from that, in the previous end's frame, and must come back in the end frame.
+  auto rng = vmpp_test::makeRng(31);
+  const double period = 0.1;
+  for (int trial = 0; trial < 20; ++trial) {
+    const Eigen::Vector3d w = 0.5 * vmpp_test::gaussVec(rng), u = 5.0 * vmpp_test::gaussVec(rng);
+    const auto X_prev = [&](double t) {
+      Eigen::Isometry3d X = Eigen::Isometry3d::Identity();
+      X.linear() = vmpp::so3Exp<double>(w * t);
+      X.translation() = u * t;
+      return X;
+    };
+    const Eigen::Isometry3d motion = X_prev(period);
+    std::vector<Eigen::Vector3d> body, expected;
+    std::vector<float> dt;
+    for (int i = 0; i < 200; ++i) {
+      const float t = static_cast<float>(vmpp_test::uniform(rng, 0.0, period));
+      const Eigen::Vector3d q_prev = 20.0 * vmpp_test::gaussVec(rng);  // a scene point, previous end frame
+      body.push_back(X_prev(double(t)).inverse() * q_prev);
+      expected.push_back(motion.inverse() * q_prev);
+      dt.push_back(t);
+    }
+    const auto fixed = vmpp_examples::deskewConstantMotion(body, dt, period, motion);
+    REQUIRE(fixed.size() == body.size());
+    double worst = 0;
+    for (std::size_t i = 0; i < fixed.size(); ++i) worst = std::max(worst, (fixed[i] - expected[i]).norm());
+    INFO("trial " << trial);
+    CHECK(worst < 1e-9);
+  }
+  // 2. The simulated street at 6 m/s on a straight, the motion taken from the true poses of the two
+  //    sweep ends. The simulated car pitches and rolls (0.08–0.12 rad/s within this sweep), so a
+  //    constant rate is not exact there: the ground must come back far flatter than without
+  //    de-skew, not perfectly flat (measured: 2.8 cm against 0.48 m).
+  auto s = perfectSensors("street");
+  vmpp_sim::Simulator sim(s);
+  const auto scan = sim.scan(150);
+  const auto& gt = sim.trajectory();
+  const Eigen::Isometry3d T_end = gt.pose(scan.t_end) * s.T_body_lidar;
+  const Eigen::Isometry3d motion = (gt.pose(scan.t_start) * s.T_body_lidar).inverse() * T_end;
+  const auto fixed = vmpp_examples::deskewConstantMotion(scan.points_lidar, scan.dt_s, scan.t_end - scan.t_start, motion);
+  REQUIRE(fixed.size() == scan.points_lidar.size());
+  double worst = 0, worst_rigid = 0;
+  std::size_t ground = 0;
+  for (std::size_t i = 0; i < fixed.size(); ++i) {
+    const Eigen::Vector3d p_true =
+        gt.pose(scan.t_start + double(scan.dt_s[i])) * s.T_body_lidar * scan.points_lidar[i].cast<double>();
+    if (std::abs(p_true.z()) > 1e-5) continue;
+    ++ground;
+    worst = std::max(worst, std::abs((T_end * fixed[i]).z()));
+    worst_rigid = std::max(worst_rigid, std::abs((T_end * scan.points_lidar[i].cast<double>()).z()));
+  }
+  REQUIRE(ground > 3000);
+  WARN("constant-motion de-skew: ground max |z| " << worst << " m, without de-skew " << worst_rigid << " m");
+  CHECK(worst < 0.25 * worst_rigid);
+}
+
 TEST_CASE("vmpp_lio pipeline: perfect data along a straight is tracked exactly", "[ieskf][sim][lio]") {
   // Street, first straight (static, ramp to 6 m/s, cruise; no corner before ~10.8 s), perfect sensors.
   const auto s = perfectSensors("street");
