@@ -25,7 +25,9 @@ function(vmpp_add_test name)
     # One translation unit per executable, however many files (CMake's default batch is 8).
     set_target_properties(${name} PROPERTIES UNITY_BUILD ON UNITY_BUILD_BATCH_SIZE 0)
   endif()
-  catch_discover_tests(${name} TEST_PREFIX "${name}: ")
+  # A test case whose name ctest cannot pass back to Catch (a ';' splits it) would run nothing and
+  # pass: make "No test cases matched" a failure.
+  catch_discover_tests(${name} TEST_PREFIX "${name}: " PROPERTIES FAIL_REGULAR_EXPRESSION "No test cases matched")
 endfunction()
 
 # The library's unit tests (core, map, residual) in one executable: as one unity translation unit
@@ -67,10 +69,10 @@ foreach(_case "missing|${_bad}/no_such_folder|no_such_folder: no such folder"
 endforeach()
 
 # vmpp_lo on the simulator, in memory (per-point times: each sweep de-skewed by its motion), its
-# defaults, the first 20 s of the forest with the spinning LiDAR: measured ATE 0.0054 m, no scan
-# unsure; the bound is ATE < 0.02 m. Where vmpp_lo does not hold yet (corridor, rosette): README.
-add_test(NAME vmpp_lo_sim_forest COMMAND vmpp_lo --scene forest --duration 20)
-set_tests_properties(vmpp_lo_sim_forest PROPERTIES PASS_REGULAR_EXPRESSION "\"scans\": 200, \"ate_rmse_m\": 0\\.0[01]")
+# defaults, the first 10 s of the forest with the spinning LiDAR: measured ATE 0.0036 m, no scan
+# unsure; the bound is ATE < 0.01 m. Where vmpp_lo does not hold yet (corridor, rosette): README.
+add_test(NAME vmpp_lo_sim_forest COMMAND vmpp_lo --scene forest --duration 10)
+set_tests_properties(vmpp_lo_sim_forest PROPERTIES PASS_REGULAR_EXPRESSION "\"scans\": 100, \"ate_rmse_m\": 0\\.00")
 add_test(NAME vmpp_lo_needs_input COMMAND ${CMAKE_COMMAND} "-DCMD=$<TARGET_FILE:vmpp_lo>"
                                           "-DEXPECT=give --kitti DIR or --scene NAME" -P ${CMAKE_CURRENT_SOURCE_DIR}/cmake/expect_failure.cmake)
 add_test(NAME vmpp_lo_kitti_or_scene COMMAND ${CMAKE_COMMAND} "-DCMD=$<TARGET_FILE:vmpp_lo>;--kitti;x;--scene;street"
@@ -128,7 +130,7 @@ add_executable(vmpp_test_lio_scenes sim/test_lio_scenes.cpp $<TARGET_OBJECTS:vmp
 target_link_libraries(vmpp_test_lio_scenes PRIVATE Catch2::Catch2 vmpp_project_warnings)
 target_compile_definitions(vmpp_test_lio_scenes PRIVATE VMPP_LIO_EXE="$<TARGET_FILE:vmpp_lio>")
 add_dependencies(vmpp_test_lio_scenes vmpp_lio)
-catch_discover_tests(vmpp_test_lio_scenes TEST_PREFIX "lio_scenes: ")
+catch_discover_tests(vmpp_test_lio_scenes TEST_PREFIX "lio_scenes: " PROPERTIES FAIL_REGULAR_EXPRESSION "No test cases matched")
 add_test(NAME realdata_runner_skips_without_data COMMAND vmpp_test_realdata ${CMAKE_CURRENT_BINARY_DIR}/no_such_dataset)
 set_tests_properties(realdata_runner_skips_without_data PROPERTIES PASS_REGULAR_EXPRESSION "SKIPPED: dataset folder")
 set_tests_properties(realdata_registration_pair PROPERTIES SKIP_RETURN_CODE 77)

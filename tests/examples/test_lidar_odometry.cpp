@@ -33,28 +33,29 @@ std::vector<Eigen::Vector3d> grid(const std::vector<Eigen::Vector3d>& pts, doubl
   return {d.begin(), d.end()};
 }
 
-/// Scans first … first + count − 1 of the simulated street, each de-skewed into the LiDAR frame at
-/// its end with the true trajectory.
-const Scans& streetScans() {
-  static const Scans scans = [] {
-    vmpp_sim::SimSettings ss;
-    ss.scene = "street";
-    ss.seed = 1;
-    vmpp_sim::Simulator sim(ss);
-    Scans out;
-    const std::size_t first = 10, count = 45;  // standing until 2.5 s, then driving off
-    for (std::size_t k = first; k < first + count; ++k) {
-      const vmpp_sim::SimulatedScan s = sim.scan(k);
-      const auto truth = [&](double t) { return Eigen::Isometry3d(sim.trajectory().pose(t) * ss.T_body_lidar); };
-      const Eigen::Isometry3d T_end = truth(s.t_end);
-      const auto body = vmpp_examples::deskew(s.points_lidar, s.dt_s, s.t_start, truth, T_end);
-      out.sparse.push_back(grid(body, 0.3));
-      out.dense.push_back(grid(body, 0.1));
-      out.T_world_lidar.push_back(T_end);
-    }
-    return out;
+/// The first `count` of scans 10, 11, … of the simulated street (standing until 2.5 s, then driving
+/// off), each de-skewed into the LiDAR frame at its end with the true trajectory. Simulated once per
+/// process, as far as a test needs them (every test case runs in its own process under ctest).
+const Scans& streetScans(std::size_t count) {
+  static vmpp_sim::SimSettings ss = [] {
+    vmpp_sim::SimSettings s;
+    s.scene = "street";
+    s.seed = 1;
+    return s;
   }();
-  return scans;
+  static vmpp_sim::Simulator sim(ss);
+  static Scans out;
+  const std::size_t first = 10;
+  for (std::size_t k = first + out.sparse.size(); k < first + count; ++k) {
+    const vmpp_sim::SimulatedScan s = sim.scan(k);
+    const auto truth = [&](double t) { return Eigen::Isometry3d(sim.trajectory().pose(t) * ss.T_body_lidar); };
+    const Eigen::Isometry3d T_end = truth(s.t_end);
+    const auto body = vmpp_examples::deskew(s.points_lidar, s.dt_s, s.t_start, truth, T_end);
+    out.sparse.push_back(grid(body, 0.3));
+    out.dense.push_back(grid(body, 0.1));
+    out.T_world_lidar.push_back(T_end);
+  }
+  return out;
 }
 
 double angleDeg(const Eigen::Matrix3d& R) { return Eigen::AngleAxisd(R).angle() * 180.0 / 3.14159265358979323846; }
@@ -70,7 +71,7 @@ Eigen::Isometry3d perturbation(double metres, double degrees, int k) {
 }  // namespace
 
 TEST_CASE("LidarOdometry: tracks a simulated street drive with constant velocity", "[lidar_odometry][sim]") {
-  const Scans& s = streetScans();
+  const Scans& s = streetScans(45);
   vmpp_examples::LidarOdometry odom;
   odom.insert(s.dense[0], odom.align(s.dense[0]));  // the first scan on a finer grid: the map's start
   double worst_m = 0, worst_deg = 0;
@@ -91,7 +92,7 @@ TEST_CASE("LidarOdometry: tracks a simulated street drive with constant velocity
 }
 
 TEST_CASE("LidarOdometry: a caller's prediction replaces constant velocity and places the world", "[lidar_odometry][sim]") {
-  const Scans& s = streetScans();
+  const Scans& s = streetScans(45);
   // The world frame of this run: the first scan's prediction, e.g. a GNSS fix.
   Eigen::Isometry3d T_world_first = Eigen::Isometry3d::Identity();
   T_world_first.translation() = Eigen::Vector3d(100, -20, 3);
@@ -130,8 +131,8 @@ TEST_CASE("LidarOdometry: a caller's prediction replaces constant velocity and p
   CHECK(odom.map().stats().voxels == voxels);
 }
 
-TEST_CASE("LidarOdometry: align() leaves the maps and the trajectory alone; insert() keeps the scan", "[lidar_odometry][sim]") {
-  const Scans& s = streetScans();
+TEST_CASE("LidarOdometry: align() leaves the maps and the trajectory alone, insert() keeps the scan", "[lidar_odometry][sim]") {
+  const Scans& s = streetScans(4);
   vmpp_examples::LidarOdometry odom;
   odom.insert(s.dense[0], odom.align(s.dense[0]));
   odom.process(s.sparse[1]);
@@ -159,7 +160,7 @@ TEST_CASE("LidarOdometry: align() leaves the maps and the trajectory alone; inse
 }
 
 TEST_CASE("LidarOdometry: an empty scan keeps the prediction and is flagged", "[lidar_odometry][sim]") {
-  const Scans& s = streetScans();
+  const Scans& s = streetScans(4);
   vmpp_examples::LidarOdometry odom;
   odom.insert(s.dense[0], odom.align(s.dense[0]));
   odom.process(s.sparse[1]);

@@ -260,7 +260,7 @@ TEST_CASE("fusion modes on the floor: fathers beat kids by 3x, errors and NEES r
   }
 }
 
-TEST_CASE("voxel life cycle: collect, fit, converge, freeze; non-planar voxels hold no plane", "[voxel_map]") {
+TEST_CASE("voxel life cycle: collect, fit, converge, freeze, and non-planar voxels hold no plane", "[voxel_map]") {
   VoxelMapd map;
   auto rng = vmpp_test::makeRng(76);
   const Eigen::Matrix3d cov = kSigma * kSigma * Eigen::Matrix3d::Identity();
