@@ -134,6 +134,12 @@ class LidarOdometry {
     return aligned;
   }
 
+  /// Motion between the last two poses, T_world_prev⁻¹·T_world_last (identity before the second
+  /// scan): what constant velocity predicts for the next scan.
+  Eigen::Isometry3d lastMotion() const {
+    return poses_.size() >= 2 ? poses_[poses_.size() - 2].inverse() * poses_.back() : Eigen::Isometry3d::Identity();
+  }
+
   const vmpp::VoxelMapd& map() const { return *fine_; }
   const std::vector<Eigen::Isometry3d>& poses() const { return poses_; }
   const LidarOdometrySettings& settings() const { return s_; }
@@ -185,11 +191,6 @@ class LidarOdometry {
     Eigen::Isometry3d out = T;
     out.linear() = Eigen::Quaterniond(T.linear()).normalized().toRotationMatrix();
     return out;
-  }
-
-  /// Motion between the last two poses (identity before the second scan).
-  Eigen::Isometry3d lastMotion() const {
-    return poses_.size() >= 2 ? poses_[poses_.size() - 2].inverse() * poses_.back() : Eigen::Isometry3d::Identity();
   }
 
   static double median(std::vector<double> v) {

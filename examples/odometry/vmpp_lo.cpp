@@ -152,8 +152,7 @@ int main(int argc, char** argv) {
       // motion each pass of alignment gives for this sweep.
       const bool deskew = !dt_s.empty() && period_s > 0;
       const auto& poses = odom.poses();
-      Eigen::Isometry3d motion =
-          poses.size() >= 2 ? Eigen::Isometry3d(poses[poses.size() - 2].inverse() * poses.back()) : Eigen::Isometry3d::Identity();
+      Eigen::Isometry3d motion = odom.lastMotion();
       std::vector<Eigen::Vector3d> scan = prepare(deskew ? &motion : nullptr);
 
       t0 = Clock::now();
