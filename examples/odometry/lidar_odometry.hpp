@@ -6,7 +6,10 @@
 // neighbour), so a single-resolution Gauss–Newton converges only when the prediction is within about
 // one voxel at the scan's range — at 6 m a 5° prediction error already moves points 0.5 m. Coarse maps
 // (2 m, 1 m) give a basin several times wider, the fine map (0.5 m) the accuracy. Each level is an
-// ordinary VoxelMap fed the same registered scans.
+// ordinary VoxelMap fed the same registered scans. Coarse voxels can also mislead where the scene is
+// small against them (a 2 m voxel across a 3 m corridor blends wall, floor and ceiling), so the fine
+// map judges the coarse result: the fine level starts from whichever of the prediction and the
+// coarse result it explains more points at.
 //
 // Why re-initialisation: when even the coarse basin is missed (a sudden turn after a slow scan) the
 // alignment ends with a low inlier fraction or without converging. Then the scan is aligned again from
@@ -198,7 +201,14 @@ class LidarOdometry {
     return v[v.size() / 2];
   }
 
-  AlignResult coarseToFine(const std::vector<Eigen::Vector3d>& scan, Eigen::Isometry3d T, double widen) {
+  /// Points of sparse_ that the fine map explains at T within the residual gate of their own noise
+  /// (no pose uncertainty): how well a candidate start pose fits, before any step is taken.
+  std::size_t fineSupport(const Eigen::Isometry3d& T) {
+    return fine_matcher_->matchAll(sparse_, T, noise_, residuals_);
+  }
+
+  AlignResult coarseToFine(const std::vector<Eigen::Vector3d>& scan, const Eigen::Isometry3d& T_start, double widen) {
+    Eigen::Isometry3d T = T_start;
     AlignSettings a = s_.align;
     a.max_iterations = std::min(s_.align.max_iterations, s_.coarse_iterations);
     a.converged_rotation_rad = 100 * s_.align.converged_rotation_rad;
@@ -215,6 +225,11 @@ class LidarOdometry {
       if (level.residuals >= 6 && level.relative_min_information >= s_.unsure_relative_information)
         T = level.T_world_body;
     }
+    // Coarse voxels can also pull a good start off: in a 3 m wide corridor a 2 m voxel spans wall,
+    // floor and ceiling, its plane is a blend, and the 2 m level moved a pose that was right to the
+    // centimetre by 0.9 m and 8°. The fine map is the judge: if it explains fewer points at the
+    // coarse result than at the start, the fine level starts from the start.
+    if (L > 0 && fineSupport(T) < fineSupport(T_start)) T = T_start;
     AlignSettings fine = s_.align;
     if (L > 0) {
       fine.prior_rotation_sigma_rad *= s_.fine_prior_scale * widen;

@@ -10,6 +10,7 @@
 
 #include <algorithm>
 #include <chrono>
+#include <cmath>
 #include <cstdio>
 #include <fstream>
 #include <iostream>
@@ -173,9 +174,19 @@ int main(int argc, char** argv) {
       unsure += r.unsure ? 1 : 0;
       retried += r.retried ? 1 : 0;
       const Eigen::Isometry3d& T = r.T_world_body;
-      if (verbose)
-        std::fprintf(stderr, "\nscan %zu: %zu points, inliers %.3f, %d iterations%s%s\n", i, scan.size(),
+      if (verbose) {
+        std::fprintf(stderr, "\nscan %zu: %zu points, inliers %.3f, %d iterations%s%s", i, scan.size(),
                      r.inlier_fraction, r.iterations, r.retried ? ", retried" : "", r.unsure ? ", UNSURE" : "");
+        // Largest standard deviation of the pose, and with a reference the error so far.
+        const Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> cov_t(r.covariance.bottomRightCorner<3, 3>());
+        std::fprintf(stderr, ", sigma_t_max %.3f m", std::sqrt(std::max(0.0, cov_t.eigenvalues()(2))));
+        if (i < ref.size() && !est.empty()) {
+          const Eigen::Isometry3d E = (ref.front().inverse() * ref[i]).inverse() * (est.front().inverse() * T);
+          std::fprintf(stderr, ", error %.3f m %.2f deg", E.translation().norm(),
+                       Eigen::AngleAxisd(E.linear()).angle() * 57.29577951308232);
+        }
+        std::fprintf(stderr, "\n");
+      }
       est.push_back(T);
       ms_scan.push_back(msSince(t_scan));
       std::fprintf(stderr, "\r[vmpp_lo] scan %zu/%zu  %.1f ms  fathers %zu  unsure %zu   ", i + 1, n, ms_scan.back(),

@@ -11,8 +11,13 @@
 // direction stays wrong.
 #include <catch2/catch.hpp>
 
+#include <algorithm>
 #include <cmath>
 #include <limits>
+#include <map>
+#include <memory>
+#include <string>
+#include <utility>
 #include <vector>
 
 #include "odometry/deskew.hpp"
@@ -33,22 +38,26 @@ std::vector<Eigen::Vector3d> grid(const std::vector<Eigen::Vector3d>& pts, doubl
   return {d.begin(), d.end()};
 }
 
-/// The first `count` of scans 10, 11, … of the simulated street (standing until 2.5 s, then driving
-/// off), each de-skewed into the LiDAR frame at its end with the true trajectory. Simulated once per
+/// The first `count` of scans `first`, first + 1, … of a simulated scene (seed 1, spinning LiDAR),
+/// each de-skewed into the LiDAR frame at its end with the true trajectory. Simulated once per
 /// process, as far as a test needs them (every test case runs in its own process under ctest).
-const Scans& streetScans(std::size_t count) {
-  static vmpp_sim::SimSettings ss = [] {
-    vmpp_sim::SimSettings s;
-    s.scene = "street";
-    s.seed = 1;
-    return s;
-  }();
-  static vmpp_sim::Simulator sim(ss);
-  static Scans out;
-  const std::size_t first = 10;
+const Scans& simScans(const std::string& scene, std::size_t first, std::size_t count) {
+  struct Cache {
+    vmpp_sim::SimSettings ss;
+    std::unique_ptr<vmpp_sim::Simulator> sim;
+    Scans scans;
+  };
+  static std::map<std::string, Cache> caches;
+  Cache& c = caches[scene];
+  if (!c.sim) {
+    c.ss.scene = scene;
+    c.ss.seed = 1;
+    c.sim = std::make_unique<vmpp_sim::Simulator>(c.ss);
+  }
+  Scans& out = c.scans;
   for (std::size_t k = first + out.sparse.size(); k < first + count; ++k) {
-    const vmpp_sim::SimulatedScan s = sim.scan(k);
-    const auto truth = [&](double t) { return Eigen::Isometry3d(sim.trajectory().pose(t) * ss.T_body_lidar); };
+    const vmpp_sim::SimulatedScan s = c.sim->scan(k);
+    const auto truth = [&](double t) { return Eigen::Isometry3d(c.sim->trajectory().pose(t) * c.ss.T_body_lidar); };
     const Eigen::Isometry3d T_end = truth(s.t_end);
     const auto body = vmpp_examples::deskew(s.points_lidar, s.dt_s, s.t_start, truth, T_end);
     out.sparse.push_back(grid(body, 0.3));
@@ -56,6 +65,30 @@ const Scans& streetScans(std::size_t count) {
     out.T_world_lidar.push_back(T_end);
   }
   return out;
+}
+
+/// Scans 10, 11, … of the street: standing until 2.5 s, then driving off.
+const Scans& streetScans(std::size_t count) { return simScans("street", 10, count); }
+
+/// Tracks scans k = 1 … of `s` with process() (scan 0 starts the map on its finer grid) and returns
+/// the largest translation (m) and rotation (deg) error against the truth; every scan must align and
+/// be sure of itself.
+std::pair<double, double> trackWorstError(const Scans& s, vmpp_examples::LidarOdometry& odom) {
+  odom.insert(s.dense[0], odom.align(s.dense[0]));
+  double worst_m = 0, worst_deg = 0;
+  for (std::size_t k = 1; k < s.sparse.size(); ++k) {
+    const auto r = odom.process(s.sparse[k]);
+    const Eigen::Isometry3d truth = s.T_world_lidar[0].inverse() * s.T_world_lidar[k];
+    const Eigen::Isometry3d E = truth.inverse() * r.T_world_body;
+    const double deg = Eigen::AngleAxisd(E.linear()).angle() * 180.0 / 3.14159265358979323846;
+    worst_m = std::max(worst_m, E.translation().norm());
+    worst_deg = std::max(worst_deg, deg);
+    INFO("scan " << k << ": inliers " << r.inlier_fraction << ", error " << E.translation().norm() << " m, " << deg
+                 << " deg");
+    CHECK(r.aligned);
+    CHECK_FALSE(r.unsure);
+  }
+  return {worst_m, worst_deg};
 }
 
 double angleDeg(const Eigen::Matrix3d& R) { return Eigen::AngleAxisd(R).angle() * 180.0 / 3.14159265358979323846; }
@@ -73,22 +106,25 @@ Eigen::Isometry3d perturbation(double metres, double degrees, int k) {
 TEST_CASE("LidarOdometry: tracks a simulated street drive with constant velocity", "[lidar_odometry][sim]") {
   const Scans& s = streetScans(45);
   vmpp_examples::LidarOdometry odom;
-  odom.insert(s.dense[0], odom.align(s.dense[0]));  // the first scan on a finer grid: the map's start
-  double worst_m = 0, worst_deg = 0;
-  for (std::size_t k = 1; k < s.sparse.size(); ++k) {
-    const auto r = odom.process(s.sparse[k]);
-    const Eigen::Isometry3d truth = s.T_world_lidar[0].inverse() * s.T_world_lidar[k];
-    const Eigen::Isometry3d E = truth.inverse() * r.T_world_body;
-    worst_m = std::max(worst_m, E.translation().norm());
-    worst_deg = std::max(worst_deg, angleDeg(E.linear()));
-    INFO("scan " << k << ": inliers " << r.inlier_fraction << ", error " << E.translation().norm() << " m");
-    CHECK(r.aligned);
-    CHECK_FALSE(r.unsure);
-  }
+  const auto [worst_m, worst_deg] = trackWorstError(s, odom);
   INFO("largest error " << worst_m * 100 << " cm, " << worst_deg << " deg");
   CHECK(worst_m < 0.03);
   CHECK(worst_deg < 0.08);
   CHECK(odom.poses().size() == s.sparse.size());
+}
+
+TEST_CASE("LidarOdometry: a coarse level that pulls a good start off is overruled by the fine map", "[lidar_odometry][sim]") {
+  // The corridor's first 4.5 s: 3 m wide and high, so a 2 m voxel spans wall, floor and ceiling.
+  // Passing the first pillar (scan 32), the 2 m level once moved a pose that was right to the
+  // centimetre by 0.9 m and 8°; from there the fine level cannot come back. Measured with the
+  // fine map as the judge of the coarse result: largest error 1.1 cm / 0.22° (without it, 12.7 m and
+  // 24°).
+  const Scans& s = simScans("corridor", 0, 45);
+  vmpp_examples::LidarOdometry odom;
+  const auto [worst_m, worst_deg] = trackWorstError(s, odom);
+  INFO("largest error " << worst_m * 100 << " cm, " << worst_deg << " deg");
+  CHECK(worst_m < 0.03);
+  CHECK(worst_deg < 0.5);
 }
 
 TEST_CASE("LidarOdometry: a caller's prediction replaces constant velocity and places the world", "[lidar_odometry][sim]") {
