@@ -83,6 +83,8 @@ int main(int argc, char** argv) {
   app.add_option("--coarse-stride", lo.coarse_stride, "coarse levels use every n-th point")->check(CLI::PositiveNumber);
   app.add_option("--coarse-iterations", lo.coarse_iterations, "iteration limit at each coarse level")->check(CLI::PositiveNumber);
   app.add_flag("--no-merging", no_merging, "keep every voxel's plane (no fathers)");
+  app.add_option("--change-detection", map_settings.change_hits,
+                 "re-open converged voxels contradicted by this many points from one side (0: off)");
   app.add_option("--fusion", fusion, "father fusion: exact, information or trace")
       ->check(CLI::IsMember({"exact", "information", "trace"}));
   app.add_flag("--verbose", verbose, "one diagnostic line per scan on stderr");
@@ -220,7 +222,7 @@ int main(int argc, char** argv) {
        << ", \"ms_map_insert_median\": " << percentile(ms_insert, 0.5)
        << ", \"peak_rss_mb\": " << double(ru.ru_maxrss) / 1024.0 << ", \"fathers\": " << st.fathers
        << ", \"planar_voxels\": " << st.planar_voxels << ", \"unsure_scans\": " << unsure << ", \"retried_scans\": " << retried
-       << ", \"merging\": " << (no_merging ? "false" : "true") << ", \"fusion\": \"" << fusion << "\"";
+       << ", \"change_detection\": " << map_settings.change_hits << ", \"merging\": " << (no_merging ? "false" : "true") << ", \"fusion\": \"" << fusion << "\"";
     if (sim) js << ", \"scene\": \"" << scene << "\", \"lidar\": \"" << lidar << "\", \"deskew_passes\": " << deskew_passes;
     js << "}";
     if (!summary_path.empty()) {
