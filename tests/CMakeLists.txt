@@ -70,9 +70,15 @@ endforeach()
 
 # vmpp_lo on the simulator, in memory (per-point times: each sweep de-skewed by its motion), its
 # defaults, the first 10 s of the forest with the spinning LiDAR: measured ATE 0.0036 m, no scan
-# unsure; the bound is ATE < 0.01 m. Where vmpp_lo does not hold yet (corridor, rosette): README.
+# unsure; the bound is ATE < 0.01 m. Where vmpp_lo does not hold yet (rosette, dynamic): README.
 add_test(NAME vmpp_lo_sim_forest COMMAND vmpp_lo --scene forest --duration 10)
 set_tests_properties(vmpp_lo_sim_forest PROPERTIES PASS_REGULAR_EXPRESSION "\"scans\": 100, \"ate_rmse_m\": 0\\.00")
+# The corridor's first 5 s (3 m wide: the 2 m coarse level once pulled a right pose 0.9 m off at the
+# first pillar, ATE 0.19 m), with --change-detection passed through to the map: measured ATE
+# 0.0036 m, no scan unsure; the bound is ATE < 0.01 m, no scan unsure, change_detection 5.
+add_test(NAME vmpp_lo_sim_corridor COMMAND vmpp_lo --scene corridor --duration 5 --change-detection 5)
+set_tests_properties(vmpp_lo_sim_corridor PROPERTIES PASS_REGULAR_EXPRESSION
+                     "\"scans\": 50, \"ate_rmse_m\": 0\\.00[0-9]*,.*\"unsure_scans\": 0,.*\"change_detection\": 5,")
 add_test(NAME vmpp_lo_needs_input COMMAND ${CMAKE_COMMAND} "-DCMD=$<TARGET_FILE:vmpp_lo>"
                                           "-DEXPECT=give --kitti DIR or --scene NAME" -P ${CMAKE_CURRENT_SOURCE_DIR}/cmake/expect_failure.cmake)
 add_test(NAME vmpp_lo_kitti_or_scene COMMAND ${CMAKE_COMMAND} "-DCMD=$<TARGET_FILE:vmpp_lo>;--kitti;x;--scene;street"
