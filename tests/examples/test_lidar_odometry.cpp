@@ -1,6 +1,7 @@
-// LidarOdometry (examples/odometry/lidar_odometry.hpp) on simulated street scans: tracking against
-// the ground truth, a caller's prediction instead of constant velocity, align() leaving the maps and
-// the trajectory alone, empty scans, invalid predictions, and the covariance of a failed alignment.
+// LidarOdometry (examples/odometry/lidar_odometry.hpp) on simulated street and corridor scans:
+// tracking against the ground truth, the fine map overruling a coarse level that misleads, a
+// caller's prediction instead of constant velocity, align() leaving the maps and the trajectory
+// alone, empty scans, invalid predictions, and the covariance of a failed alignment.
 //
 // The scans are de-skewed with the true trajectory, so that what is measured is the front end alone.
 // Measured (street, spinning LiDAR, seed 1, scans 10–54: standing, then driving off; 0.3 m grid,
@@ -16,6 +17,7 @@
 #include <limits>
 #include <map>
 #include <memory>
+#include <stdexcept>
 #include <string>
 #include <utility>
 #include <vector>
@@ -43,6 +45,7 @@ std::vector<Eigen::Vector3d> grid(const std::vector<Eigen::Vector3d>& pts, doubl
 /// process, as far as a test needs them (every test case runs in its own process under ctest).
 const Scans& simScans(const std::string& scene, std::size_t first, std::size_t count) {
   struct Cache {
+    std::size_t first = 0;
     vmpp_sim::SimSettings ss;
     std::unique_ptr<vmpp_sim::Simulator> sim;
     Scans scans;
@@ -53,7 +56,9 @@ const Scans& simScans(const std::string& scene, std::size_t first, std::size_t c
     c.ss.scene = scene;
     c.ss.seed = 1;
     c.sim = std::make_unique<vmpp_sim::Simulator>(c.ss);
+    c.first = first;
   }
+  if (first != c.first) throw std::logic_error("simScans: one first scan per scene and process");
   Scans& out = c.scans;
   for (std::size_t k = first + out.sparse.size(); k < first + count; ++k) {
     const vmpp_sim::SimulatedScan s = c.sim->scan(k);
@@ -66,6 +71,8 @@ const Scans& simScans(const std::string& scene, std::size_t first, std::size_t c
   }
   return out;
 }
+
+double angleDeg(const Eigen::Matrix3d& R) { return Eigen::AngleAxisd(R).angle() * 180.0 / 3.14159265358979323846; }
 
 /// Scans 10, 11, … of the street: standing until 2.5 s, then driving off.
 const Scans& streetScans(std::size_t count) { return simScans("street", 10, count); }
@@ -80,7 +87,7 @@ std::pair<double, double> trackWorstError(const Scans& s, vmpp_examples::LidarOd
     const auto r = odom.process(s.sparse[k]);
     const Eigen::Isometry3d truth = s.T_world_lidar[0].inverse() * s.T_world_lidar[k];
     const Eigen::Isometry3d E = truth.inverse() * r.T_world_body;
-    const double deg = Eigen::AngleAxisd(E.linear()).angle() * 180.0 / 3.14159265358979323846;
+    const double deg = angleDeg(E.linear());
     worst_m = std::max(worst_m, E.translation().norm());
     worst_deg = std::max(worst_deg, deg);
     INFO("scan " << k << ": inliers " << r.inlier_fraction << ", error " << E.translation().norm() << " m, " << deg
@@ -90,8 +97,6 @@ std::pair<double, double> trackWorstError(const Scans& s, vmpp_examples::LidarOd
   }
   return {worst_m, worst_deg};
 }
-
-double angleDeg(const Eigen::Matrix3d& R) { return Eigen::AngleAxisd(R).angle() * 180.0 / 3.14159265358979323846; }
 
 Eigen::Isometry3d perturbation(double metres, double degrees, int k) {
   const Eigen::Vector3d dir = Eigen::Vector3d(std::cos(1.3 * k), std::sin(1.3 * k), 0.3 * std::cos(0.7 * k)).normalized();
