@@ -113,7 +113,8 @@ add_test(NAME vmpp_lio_bad_option COMMAND ${CMAKE_COMMAND} "-DCMD=$<TARGET_FILE:
 
 # Tests on real recorded data: one ctest per dataset, skipped (exit 77) when the folder is absent.
 add_executable(vmpp_test_realdata $<TARGET_OBJECTS:vmpp_realdata_main> realdata/test_registration_pair.cpp
-               realdata/test_imu_trajectory.cpp realdata/test_deskew_newer06.cpp realdata/test_kitti07_keyframes.cpp)
+               realdata/test_imu_trajectory.cpp realdata/test_deskew_newer06.cpp realdata/test_kitti07_keyframes.cpp
+               realdata/test_ouster_os1_128.cpp)
 target_include_directories(vmpp_test_realdata PRIVATE ${CMAKE_CURRENT_SOURCE_DIR} ${PROJECT_SOURCE_DIR}/examples)
 if(VMPP_UNITY_TESTS)
   set_target_properties(vmpp_test_realdata PROPERTIES UNITY_BUILD ON)
@@ -130,7 +131,9 @@ set_tests_properties(realdata_vmpp_lo_balm PROPERTIES SKIP_RETURN_CODE 77)
 add_test(NAME realdata_imu_trajectory COMMAND vmpp_test_realdata ${VMPP_SHARED_DATA_DIR}/imu_trajectory "[imu]")
 add_test(NAME realdata_deskew_newer06 COMMAND vmpp_test_realdata ${VMPP_SHARED_DATA_DIR}/deskew_newer06 "[deskew]")
 add_test(NAME realdata_kitti07_keyframes COMMAND vmpp_test_realdata ${VMPP_SHARED_DATA_DIR}/kitti07_keyframes "[kitti07]")
-set_tests_properties(realdata_imu_trajectory realdata_deskew_newer06 realdata_kitti07_keyframes PROPERTIES SKIP_RETURN_CODE 77)
+add_test(NAME realdata_ouster_os1_128 COMMAND vmpp_test_realdata ${VMPP_SHARED_DATA_DIR}/ouster_os1_128 "[ouster]")
+set_tests_properties(realdata_imu_trajectory realdata_deskew_newer06 realdata_kitti07_keyframes realdata_ouster_os1_128
+                     PROPERTIES SKIP_RETURN_CODE 77)
 # vmpp_lio on every simulated scene: one ctest per case so that -j2 spreads them.
 add_executable(vmpp_test_lio_scenes sim/test_lio_scenes.cpp $<TARGET_OBJECTS:vmpp_test_main>)
 target_link_libraries(vmpp_test_lio_scenes PRIVATE Catch2::Catch2 vmpp_project_warnings)

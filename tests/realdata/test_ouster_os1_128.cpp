@@ -1,0 +1,93 @@
+// Real data: three consecutive frames of an Ouster OS-1-128 (1024x10, ~107k returns each, outdoor,
+// moving at about 2.5 m/s) with per-point times and reference poses (ouster_os1_128: float32 x y z
+// reflectivity reltime per point; the poses KITTI 3x4, one per frame, taken here as the pose at the
+// frame's start). Each frame is de-skewed into its start with the constant motion the reference
+// poses give, put on a 0.3 m grid, and aligned leave-one-out: the map is built from the other two
+// frames at their reference poses, and the frame is aligned by Gauss–Newton on the residual API from
+// its reference pose displaced by 20 cm and 2°. The reference poses are themselves estimates, so this
+// measures agreement, not error.
+//
+// Measured (both starts converge to the same pose): 1.5–2.0 cm and 0.05–0.11° from the reference.
+// Taking the poses at the frames' ends instead gives 1.3–2.3 cm and 0.03–0.07°, and without the
+// de-skew 1.3–2.0 cm and 0.03–0.09°: at this speed and with hardly any rotation the three frames are
+// smeared alike. Bounds: every frame within 4 cm and 0.25°, each with more than 10 000 residuals.
+#include <catch2/catch.hpp>
+
+#include <algorithm>
+#include <cstdio>
+#include <cstdlib>
+#include <string>
+#include <vector>
+
+#include <vmpp/vmpp.hpp>
+
+#include "datasets/kitti.hpp"
+#include "odometry/deskew.hpp"
+#include "odometry/gauss_newton_aligner.hpp"
+#include "odometry/voxel_grid.hpp"
+
+TEST_CASE("ouster_os1_128: each frame aligned to the map of the other two agrees with the reference",
+          "[realdata][ouster]") {
+  const std::string dir = std::getenv("VMPP_DATASET_DIR");
+  const std::vector<Eigen::Isometry3d> T_world =
+      vmpp_examples::readKittiPoses(dir + "/OS-1-128_v2.3.0_1024x10_lb_n3_poses_kitti.txt");
+  REQUIRE(T_world.size() == 3);
+  const double period_s = 0.1;  // 1024x10: ten frames a second
+
+  std::vector<std::vector<Eigen::Vector3d>> frames;
+  for (std::size_t k = 0; k < T_world.size(); ++k) {
+    char name[64];
+    std::snprintf(name, sizeof name, "/scan_%02zu_xyz_refl_reltime_f32x5.bin", k);
+    const std::vector<float> raw = vmpp_examples::readFloat32Records(dir + name, 5, "x y z reflectivity reltime float32");
+    std::vector<Eigen::Vector3f> points;
+    std::vector<float> dt_s;
+    for (std::size_t i = 0; i + 4 < raw.size(); i += 5) {
+      const Eigen::Vector3f p(raw[i], raw[i + 1], raw[i + 2]);
+      if (!p.allFinite() || p.norm() < 1.0f) continue;  // no return (zeros) and the sensor's own housing
+      points.push_back(p);
+      dt_s.push_back(raw[i + 4]);
+    }
+    REQUIRE(points.size() > 100000);
+    const auto [dt_min, dt_max] = std::minmax_element(dt_s.begin(), dt_s.end());
+    REQUIRE(*dt_min >= 0.0f);
+    REQUIRE(*dt_max <= float(period_s));
+    // The motion through frame k: to the next frame's start (the last frame: as the one before).
+    const std::size_t a = k + 1 < T_world.size() ? k : k - 1;
+    const Eigen::Isometry3d motion = T_world[a].inverse() * T_world[a + 1];
+    // deskewConstantMotion gives the frame at its end; `motion` takes it back to the start.
+    std::vector<Eigen::Vector3d> in_start = vmpp_examples::deskewConstantMotion(points, dt_s, period_s, motion);
+    for (Eigen::Vector3d& p : in_start) p = motion * p;
+    const auto grid = vmpp_examples::voxelGridDownsample(in_start, 0.3, 1.0, 100.0);
+    frames.emplace_back(grid.begin(), grid.end());
+  }
+
+  const vmpp::PointNoiseModeld noise;
+  vmpp_examples::AlignSettings settings;
+  settings.prior_translation_sigma_m = 0.1;
+  settings.prior_rotation_sigma_rad = 0.02;
+  double worst_m = 0, worst_deg = 0;
+  for (std::size_t k = 0; k < frames.size(); ++k) {
+    vmpp::VoxelMapd map;
+    for (std::size_t j = 0; j < frames.size(); ++j)
+      if (j != k) map.insert(frames[j], T_world[j], noise);
+    const vmpp::PointToPlaneMatcher<double> matcher(map);
+    for (const Eigen::Vector3d& d : {Eigen::Vector3d(1, 1, 0), Eigen::Vector3d(-1, 0, 1)}) {
+      Eigen::Isometry3d T0 = T_world[k];
+      T0.translation() += 0.2 * d.normalized();
+      T0.linear() = T0.linear() * vmpp::so3Exp<double>(0.0349 * d.reverse().normalized());  // 2°
+      const auto res = vmpp_examples::alignToMap(matcher, frames[k], noise, T0, settings);
+      const Eigen::Isometry3d E = T_world[k].inverse() * res.T_world_body;
+      const double e_m = E.translation().norm();
+      const double e_deg = Eigen::AngleAxisd(E.linear()).angle() * 180.0 / 3.14159265358979323846;
+      INFO("frame " << k << ": " << res.iterations << " iterations, " << res.residuals << " residuals, " << e_m * 100
+                    << " cm, " << e_deg << " deg");
+      CHECK(res.converged);
+      CHECK(res.residuals > 10000);
+      CHECK(e_m < 0.04);
+      CHECK(e_deg < 0.25);
+      worst_m = std::max(worst_m, e_m);
+      worst_deg = std::max(worst_deg, e_deg);
+    }
+  }
+  WARN("ouster_os1_128 frames against the reference: worst " << worst_m * 100 << " cm, " << worst_deg << " deg");
+}
