@@ -19,7 +19,7 @@
 #include <vmpp/vmpp.hpp>
 
 #include "datasets/kitti.hpp"
-#include "odometry/gauss_newton_aligner.hpp"
+#include "realdata/leave_one_out.hpp"
 
 TEST_CASE("kitti07_keyframes: each keyframe aligned to the map of the other four agrees with the graph",
           "[realdata][kitti07]") {
@@ -49,35 +49,15 @@ TEST_CASE("kitti07_keyframes: each keyframe aligned to the map of the other four
     frames.push_back(std::move(pts));
   }
 
-  const vmpp::PointNoiseModeld noise;
-  vmpp_examples::AlignSettings settings;
-  settings.prior_translation_sigma_m = 0.1;
-  settings.prior_rotation_sigma_rad = 0.02;
-  std::vector<double> err_m, err_deg;
-  for (std::size_t k = 0; k < frames.size(); ++k) {
-    vmpp::VoxelMapd map;
-    for (std::size_t j = 0; j < frames.size(); ++j)
-      if (j != k) map.insert(frames[j], T_world[j], noise);
-    const vmpp::PointToPlaneMatcher<double> matcher(map);
-    double worst_m = 0, worst_deg = 0;
-    for (const Eigen::Vector3d& d : {Eigen::Vector3d(1, 1, 0), Eigen::Vector3d(-1, 0, 1)}) {
-      Eigen::Isometry3d T0 = T_world[k];
-      T0.translation() += 0.2 * d.normalized();
-      T0.linear() = T0.linear() * vmpp::so3Exp<double>(0.0349 * d.reverse().normalized());  // 2°
-      const auto res = vmpp_examples::alignToMap(matcher, frames[k], noise, T0, settings);
-      const Eigen::Isometry3d E = T_world[k].inverse() * res.T_world_body;
-      const double e_m = E.translation().norm();
-      const double e_deg = Eigen::AngleAxisd(E.linear()).angle() * 180.0 / 3.14159265358979323846;
-      INFO("keyframe " << k << ": " << res.iterations << " iterations, " << res.residuals << " residuals, "
-                       << e_m * 100 << " cm, " << e_deg << " deg");
-      CHECK(res.converged);
-      CHECK(e_m < 0.08);
-      CHECK(e_deg < 0.4);
-      worst_m = std::max(worst_m, e_m);
-      worst_deg = std::max(worst_deg, e_deg);
-    }
-    err_m.push_back(worst_m);
-    err_deg.push_back(worst_deg);
+  std::vector<double> err_m(frames.size(), 0.0), err_deg(frames.size(), 0.0);  // worst of each keyframe's runs
+  for (const auto& run : vmpp_realdata::alignLeaveOneOut(frames, T_world)) {
+    INFO("keyframe " << run.frame << ": " << run.result.iterations << " iterations, " << run.result.residuals
+                     << " residuals, " << run.error_m * 100 << " cm, " << run.error_deg << " deg");
+    CHECK(run.result.converged);
+    CHECK(run.error_m < 0.08);
+    CHECK(run.error_deg < 0.4);
+    err_m[run.frame] = std::max(err_m[run.frame], run.error_m);
+    err_deg[run.frame] = std::max(err_deg[run.frame], run.error_deg);
   }
   std::sort(err_m.begin(), err_m.end());
   std::sort(err_deg.begin(), err_deg.end());

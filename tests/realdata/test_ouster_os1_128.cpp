@@ -23,8 +23,8 @@
 
 #include "datasets/kitti.hpp"
 #include "odometry/deskew.hpp"
-#include "odometry/gauss_newton_aligner.hpp"
 #include "odometry/voxel_grid.hpp"
+#include "realdata/leave_one_out.hpp"
 
 TEST_CASE("ouster_os1_128: each frame aligned to the map of the other two agrees with the reference",
           "[realdata][ouster]") {
@@ -61,33 +61,16 @@ TEST_CASE("ouster_os1_128: each frame aligned to the map of the other two agrees
     frames.emplace_back(grid.begin(), grid.end());
   }
 
-  const vmpp::PointNoiseModeld noise;
-  vmpp_examples::AlignSettings settings;
-  settings.prior_translation_sigma_m = 0.1;
-  settings.prior_rotation_sigma_rad = 0.02;
   double worst_m = 0, worst_deg = 0;
-  for (std::size_t k = 0; k < frames.size(); ++k) {
-    vmpp::VoxelMapd map;
-    for (std::size_t j = 0; j < frames.size(); ++j)
-      if (j != k) map.insert(frames[j], T_world[j], noise);
-    const vmpp::PointToPlaneMatcher<double> matcher(map);
-    for (const Eigen::Vector3d& d : {Eigen::Vector3d(1, 1, 0), Eigen::Vector3d(-1, 0, 1)}) {
-      Eigen::Isometry3d T0 = T_world[k];
-      T0.translation() += 0.2 * d.normalized();
-      T0.linear() = T0.linear() * vmpp::so3Exp<double>(0.0349 * d.reverse().normalized());  // 2°
-      const auto res = vmpp_examples::alignToMap(matcher, frames[k], noise, T0, settings);
-      const Eigen::Isometry3d E = T_world[k].inverse() * res.T_world_body;
-      const double e_m = E.translation().norm();
-      const double e_deg = Eigen::AngleAxisd(E.linear()).angle() * 180.0 / 3.14159265358979323846;
-      INFO("frame " << k << ": " << res.iterations << " iterations, " << res.residuals << " residuals, " << e_m * 100
-                    << " cm, " << e_deg << " deg");
-      CHECK(res.converged);
-      CHECK(res.residuals > 10000);
-      CHECK(e_m < 0.04);
-      CHECK(e_deg < 0.25);
-      worst_m = std::max(worst_m, e_m);
-      worst_deg = std::max(worst_deg, e_deg);
-    }
+  for (const auto& run : vmpp_realdata::alignLeaveOneOut(frames, T_world)) {
+    INFO("frame " << run.frame << ": " << run.result.iterations << " iterations, " << run.result.residuals
+                  << " residuals, " << run.error_m * 100 << " cm, " << run.error_deg << " deg");
+    CHECK(run.result.converged);
+    CHECK(run.result.residuals > 10000);
+    CHECK(run.error_m < 0.04);
+    CHECK(run.error_deg < 0.25);
+    worst_m = std::max(worst_m, run.error_m);
+    worst_deg = std::max(worst_deg, run.error_deg);
   }
   WARN("ouster_os1_128 frames against the reference: worst " << worst_m * 100 << " cm, " << worst_deg << " deg");
 }
