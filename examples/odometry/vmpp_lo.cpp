@@ -119,6 +119,10 @@ int main(int argc, char** argv) {
     std::vector<double> times = seq.times, ms_scan, ms_load, ms_down, ms_register, ms_align, ms_insert;
     std::size_t unsure = 0, retried = 0;
     Eigen::Isometry3d T_first_lidar = Eigen::Isometry3d::Identity();  // simulated: the world is the first sweep's end
+    // Error of the estimate T of scan i against the reference, both taken relative to their first pose.
+    const auto errorAgainstReference = [&](std::size_t i, const Eigen::Isometry3d& T) -> Eigen::Isometry3d {
+      return (ref.front().inverse() * ref[i]).inverse() * (est.front().inverse() * T);
+    };
     for (std::size_t i = 0; i < n; ++i) {
       const auto t_scan = Clock::now();
       auto t0 = Clock::now();
@@ -183,7 +187,7 @@ int main(int argc, char** argv) {
         const Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> cov_t(r.covariance.bottomRightCorner<3, 3>());
         std::fprintf(stderr, ", sigma_t_max %.3f m", std::sqrt(std::max(0.0, cov_t.eigenvalues()(2))));
         if (i < ref.size() && !est.empty()) {
-          const Eigen::Isometry3d E = (ref.front().inverse() * ref[i]).inverse() * (est.front().inverse() * T);
+          const Eigen::Isometry3d E = errorAgainstReference(i, T);
           std::fprintf(stderr, ", error %.3f m %.2f deg", E.translation().norm(),
                        Eigen::AngleAxisd(E.linear()).angle() * 57.29577951308232);
         }
@@ -211,9 +215,7 @@ int main(int argc, char** argv) {
     if (!ref.empty() && n >= 3) {
       js << ", \"ate_rmse_m\": " << vmpp_examples::computeAte(est, ref).rmse_m;
       js << ", \"rpe_rmse_m\": " << vmpp_examples::computeRpe(est, ref).translation_rmse_m;
-      // Where the run ends, against the reference, both taken relative to their first pose.
-      const Eigen::Isometry3d E = (ref.front().inverse() * ref.back()).inverse() * (est.front().inverse() * est.back());
-      js << ", \"end_error_m\": " << E.translation().norm();
+      js << ", \"end_error_m\": " << errorAgainstReference(n - 1, est.back()).translation().norm();
     }
     js << ", \"ms_per_scan_median\": " << percentile(ms_scan, 0.5) << ", \"ms_per_scan_p95\": " << percentile(ms_scan, 0.95)
        << ", \"ms_load_median\": " << percentile(ms_load, 0.5) << ", \"ms_downsample_median\": " << percentile(ms_down, 0.5)
