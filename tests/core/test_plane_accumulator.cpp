@@ -259,7 +259,7 @@ McResult monteCarlo(const Eigen::Vector3d& normal, const Eigen::Vector3d& centre
 }  // namespace
 
 TEST_CASE("Monte Carlo: NEES of the fit is chi2(3) for every main axis, near 45 deg and far away",
-          "[accumulator][montecarlo]") {
+          "[accumulator][montecarlo][heavy]") {
   constexpr int kTrials = 1000, kPoints = 50;
   constexpr double kSide = 1.0;
   const auto band = vmpp_test::chi2MeanBand95(3, kTrials);

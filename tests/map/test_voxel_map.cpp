@@ -682,7 +682,7 @@ TEST_CASE("const queries from several threads equal serial queries", "[voxel_map
   CHECK(std::count(serial.begin(), serial.end(), -1) < std::int64_t(queries.size() / 2));
 }
 
-TEST_CASE("the default fusion mode is the most accurate over several floors", "[voxel_map][accuracy]") {
+TEST_CASE("the default fusion mode is the most accurate over several floors", "[voxel_map][accuracy][heavy]") {
   // RMS over 5 floors (10 m x 10 m, 40k points, level and 5° tilted) of the largest father's normal
   // angle and offset errors. The default (exact) must be at least as good as information form within
   // 5%, and far better than the paper's trace weighting.
