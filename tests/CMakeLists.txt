@@ -79,6 +79,15 @@ set_tests_properties(vmpp_lo_sim_forest PROPERTIES PASS_REGULAR_EXPRESSION "\"sc
 add_test(NAME vmpp_lo_sim_corridor COMMAND vmpp_lo --scene corridor --duration 5 --change-detection 5)
 set_tests_properties(vmpp_lo_sim_corridor PROPERTIES PASS_REGULAR_EXPRESSION
                      "\"scans\": 50, \"ate_rmse_m\": 0\\.00[0-9]*,.*\"unsure_scans\": 0,.*\"change_detection\": 5,")
+# The rosette's first 10 s in the forest, its map started from the sweeps of the first second
+# (--static-start 1; the scene stands still for 2 s): measured ATE 0.0102 m, where with no static
+# start one sweep's map rolls the next 1.8° (0.23 m). The bound is ATE < 0.03 m, 9 static scans.
+add_test(NAME vmpp_lo_sim_forest_rosette_static_start COMMAND vmpp_lo --scene forest --lidar rosette --duration 10 --static-start 1)
+set_tests_properties(vmpp_lo_sim_forest_rosette_static_start PROPERTIES PASS_REGULAR_EXPRESSION
+                     "\"scans\": 100, \"ate_rmse_m\": 0\\.0[0-2][0-9]*,.*\"static_scans\": 9,")
+add_test(NAME vmpp_lo_static_start_needs_times COMMAND ${CMAKE_COMMAND} "-DCMD=$<TARGET_FILE:vmpp_lo>;--kitti;${_bad}/truncated;--static-start;1"
+                                          "-DEXPECT=--static-start needs scan times" -P ${CMAKE_CURRENT_SOURCE_DIR}/cmake/expect_failure.cmake)
+set_tests_properties(vmpp_lo_static_start_needs_times PROPERTIES FIXTURES_REQUIRED bad_kitti)
 add_test(NAME vmpp_lo_needs_input COMMAND ${CMAKE_COMMAND} "-DCMD=$<TARGET_FILE:vmpp_lo>"
                                           "-DEXPECT=give --kitti DIR or --scene NAME" -P ${CMAKE_CURRENT_SOURCE_DIR}/cmake/expect_failure.cmake)
 add_test(NAME vmpp_lo_kitti_or_scene COMMAND ${CMAKE_COMMAND} "-DCMD=$<TARGET_FILE:vmpp_lo>;--kitti;x;--scene;street"

@@ -40,7 +40,7 @@ int main(int argc, char** argv) {
   CLI::App app{"vmpp_lo: LiDAR-only odometry on the vmpp mergeable voxel map"};
   std::string kitti_dir, poses_path, out_path, summary_path, fusion = "exact", scene, lidar = "spinning";
   unsigned seed = 1;
-  double duration_s = 0;
+  double duration_s = 0, static_start_s = 0;
   int deskew_passes = 2;
   double leaf_m = 0.3, first_leaf_m = 0.1, min_range_m = 0.5, max_range_m = 80.0;
   vmpp_examples::LidarOdometrySettings lo;
@@ -64,6 +64,10 @@ int main(int argc, char** argv) {
                  "with per-point times (--scene): align each sweep this often, de-skewed first by the last motion, "
                  "then by the motion the previous pass found")
       ->check(CLI::Range(1, 10));
+  app.add_option("--static-start", static_start_s,
+                 "the sensor stands still for this many seconds from the first scan: those scans go into the map at "
+                 "the first pose, unaligned (needs scan times: --scene, or DIR/times.txt)")
+      ->check(CLI::NonNegativeNumber);
   app.add_option("--out", out_path, "write the estimated trajectory (TUM format)");
   app.add_option("--summary", summary_path, "also write the JSON summary to this file");
   app.add_option("--downsample", leaf_m, "voxel-grid leaf for each scan, m")->check(CLI::PositiveNumber);
@@ -113,11 +117,13 @@ int main(int argc, char** argv) {
       sim = std::make_unique<vmpp_sim::Simulator>(ss);
     }
     const std::size_t n = sim ? sim->scanCount() : seq.scan_files.size();
+    if (static_start_s > 0 && !sim && seq.times.empty())
+      throw std::invalid_argument("--static-start needs scan times: " + kitti_dir + "/times.txt not found");
     if (single_resolution) lo.coarse_voxels_m.clear();
     vmpp_examples::LidarOdometry odom(lo);
     std::vector<Eigen::Isometry3d> est, ref = seq.poses;
     std::vector<double> times = seq.times, ms_scan, ms_load, ms_down, ms_register, ms_align, ms_insert;
-    std::size_t unsure = 0, retried = 0;
+    std::size_t unsure = 0, retried = 0, static_scans = 0;
     Eigen::Isometry3d T_first_lidar = Eigen::Isometry3d::Identity();  // simulated: the world is the first sweep's end
     // Error of the estimate T of scan i against the reference, both taken relative to their first pose.
     const auto errorAgainstReference = [&](std::size_t i, const Eigen::Isometry3d& T) -> Eigen::Isometry3d {
@@ -164,9 +170,19 @@ int main(int argc, char** argv) {
 
       t0 = Clock::now();
       double ms_prepare_in_register = 0;
-      vmpp_examples::ScanResult r = odom.align(scan);
+      // Standing still (--static-start): the scan goes in at the first pose with its exact
+      // covariance, as the first scan does. A map of several sweeps is what a sparse pattern (the
+      // rosette) needs before alignment against it is unbiased; see README.
+      const bool standing = i > 0 && static_start_s > 0 && times[i] - times[0] < static_start_s;
+      vmpp_examples::ScanResult r;
+      if (standing) {
+        r.T_world_body = poses.front();
+        ++static_scans;
+      } else {
+        r = odom.align(scan);
+      }
       // Only a motion the alignment is sure of is worth de-skewing by.
-      for (int pass = 1; deskew && r.aligned && !r.unsure && pass < deskew_passes; ++pass) {
+      for (int pass = 1; deskew && !standing && r.aligned && !r.unsure && pass < deskew_passes; ++pass) {
         motion = poses.back().inverse() * r.T_world_body;
         const double before = ms_down.back();
         scan = prepare(&motion);
@@ -224,7 +240,7 @@ int main(int argc, char** argv) {
        << ", \"ms_map_insert_median\": " << percentile(ms_insert, 0.5)
        << ", \"peak_rss_mb\": " << double(ru.ru_maxrss) / 1024.0 << ", \"fathers\": " << st.fathers
        << ", \"planar_voxels\": " << st.planar_voxels << ", \"unsure_scans\": " << unsure << ", \"retried_scans\": " << retried
-       << ", \"change_detection\": " << map_settings.change_hits << ", \"merging\": " << (no_merging ? "false" : "true") << ", \"fusion\": \"" << fusion << "\"";
+       << ", \"static_scans\": " << static_scans << ", \"change_detection\": " << map_settings.change_hits << ", \"merging\": " << (no_merging ? "false" : "true") << ", \"fusion\": \"" << fusion << "\"";
     if (sim) js << ", \"scene\": \"" << scene << "\", \"lidar\": \"" << lidar << "\", \"deskew_passes\": " << deskew_passes;
     js << "}";
     if (!summary_path.empty()) {
