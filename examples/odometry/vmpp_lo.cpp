@@ -182,7 +182,7 @@ int main(int argc, char** argv) {
         r = odom.align(scan);
       }
       // Only a motion the alignment is sure of is worth de-skewing by.
-      for (int pass = 1; deskew && !standing && r.aligned && !r.unsure && pass < deskew_passes; ++pass) {
+      for (int pass = 1; deskew && r.aligned && !r.unsure && pass < deskew_passes; ++pass) {
         motion = poses.back().inverse() * r.T_world_body;
         const double before = ms_down.back();
         scan = prepare(&motion);
