@@ -38,21 +38,32 @@ inline Eigen::Isometry3d constantTwistPose(const Eigen::Isometry3d& T0, const Ei
   return T;
 }
 
-/// De-skew for an odometry without an IMU: the sweep's points (times dt_s, seconds after its start,
-/// in [0, period_s]) moved into the body frame at the sweep's end, assuming the body moved through
-/// the sweep as it did from the previous sweep's end, `motion` = T_world_prev⁻¹·T_world_end, at a
+/// The body's pose at time t ∈ [0, period_s] of a sweep, in the frame of the body at the sweep's
+/// end, when the body moved through the sweep as `motion` = T_world_prev⁻¹·T_world_end says at a
 /// constant rate: body angular rate w = Log(R_m)/period, velocity u = t_m/period in the previous
-/// end's frame. In the end frame that is T(t) = (R_mᵀ·Exp(w t), R_mᵀ(u t − t_m)), the identity at
-/// t = period. `motion` is a prediction (constant velocity) or the alignment of this very sweep.
+/// end's frame, so T_end_body(t) = (R_mᵀ·Exp(w t), R_mᵀ(u t − t_m)), the identity at t = period.
+class ConstantMotionInSweep {
+ public:
+  ConstantMotionInSweep(double period_s, const Eigen::Isometry3d& motion) : T_end_prev_(motion.inverse()) {
+    const Eigen::AngleAxisd aa(motion.linear());
+    w_ = aa.angle() * aa.axis() / period_s;
+    v_end_ = T_end_prev_.linear() * (motion.translation() / period_s);
+  }
+  Eigen::Isometry3d T_end_body(double t) const { return constantTwistPose(T_end_prev_, w_, v_end_, t); }
+
+ private:
+  Eigen::Isometry3d T_end_prev_;
+  Eigen::Vector3d w_, v_end_;
+};
+
+/// De-skew for an odometry without an IMU: the sweep's points (times dt_s, seconds after its start,
+/// in [0, period_s]) moved into the body frame at the sweep's end by ConstantMotionInSweep.
+/// `motion` is a prediction (constant velocity) or the alignment of this very sweep.
 template <typename PointT>
 std::vector<Eigen::Vector3d> deskewConstantMotion(const std::vector<PointT>& points_body, const std::vector<float>& dt_s,
                                                   double period_s, const Eigen::Isometry3d& motion) {
-  const Eigen::AngleAxisd aa(motion.linear());
-  const Eigen::Vector3d w = aa.angle() * aa.axis() / period_s, u = motion.translation() / period_s;
-  const Eigen::Isometry3d T_end_prev = motion.inverse();
-  const Eigen::Vector3d v_end = T_end_prev.linear() * u;
-  return deskew(points_body, dt_s, 0.0, [&](double t) { return constantTwistPose(T_end_prev, w, v_end, t); },
-                Eigen::Isometry3d::Identity());
+  const ConstantMotionInSweep m(period_s, motion);
+  return deskew(points_body, dt_s, 0.0, [&](double t) { return m.T_end_body(t); }, Eigen::Isometry3d::Identity());
 }
 
 }  // namespace vmpp_examples

@@ -72,3 +72,42 @@ TEMPLATE_TEST_CASE("voxel-grid down-sampling equals a brute-force grid, in float
   CHECK(vmpp_examples::voxelGridDownsample(std::vector<P>{}, leaf, min_r, max_r).empty());
   CHECK(vmpp_examples::voxelGridDownsample(std::vector<P>{P(nan, nan, nan)}, leaf, min_r, max_r).empty());
 }
+
+TEST_CASE("voxel-grid down-sampling with times: the same cells, each with its points' mean time", "[examples][voxel_grid]") {
+  auto rng = vmpp_test::makeRng(77);
+  const double leaf = 0.5, min_r = 0.4, max_r = 4.5;
+  std::vector<Eigen::Vector3f> pts;
+  std::vector<float> times;
+  // Brute force: cell → (sum of points, sum of times, count), in input order.
+  std::map<std::tuple<double, double, double>, std::tuple<Eigen::Vector3d, double, int>> cells;
+  for (int i = 0; i < 5000; ++i) {
+    const Eigen::Vector3d p(vmpp_test::uniform(rng, -4, 4), vmpp_test::uniform(rng, -4, 4), vmpp_test::uniform(rng, -2, 2));
+    pts.push_back(p.cast<float>());
+    times.push_back(static_cast<float>(vmpp_test::uniform(rng, 0.0, 0.1)));
+    const Eigen::Vector3d q = pts.back().cast<double>();
+    if (q.norm() < min_r || q.norm() > max_r) continue;
+    auto& c = cells[{std::floor(q.x() / leaf), std::floor(q.y() / leaf), std::floor(q.z() / leaf)}];
+    if (std::get<2>(c) == 0) std::get<0>(c).setZero();
+    std::get<0>(c) += q;
+    std::get<1>(c) += double(times.back());
+    ++std::get<2>(c);
+  }
+  pts.emplace_back(std::numeric_limits<float>::quiet_NaN(), 1.f, 1.f);  // dropped with its time
+  times.push_back(1000.f);
+  const auto timed = vmpp_examples::voxelGridDownsampleTimed(pts, times, leaf, min_r, max_r);
+  const auto plain = vmpp_examples::voxelGridDownsample(pts, leaf, min_r, max_r);
+  REQUIRE(timed.size() == cells.size());
+  REQUIRE(plain.size() == timed.size());
+  std::size_t wrong_time = 0, wrong_point = 0;
+  for (std::size_t i = 0; i < timed.size(); ++i) {
+    wrong_point += timed[i].p == plain[i] ? 0 : 1;
+    const Eigen::Vector3d& p = timed[i].p;
+    const auto& c = cells.at({std::floor(p.x() / leaf), std::floor(p.y() / leaf), std::floor(p.z() / leaf)});
+    wrong_time += std::abs(timed[i].t_s - std::get<1>(c) / std::get<2>(c)) < 1e-12 ? 0 : 1;
+  }
+  CHECK(wrong_point == 0);
+  CHECK(wrong_time == 0);
+  times.pop_back();
+  CHECK_THROWS_WITH(vmpp_examples::voxelGridDownsampleTimed(pts, times, leaf, min_r, max_r),
+                    Catch::Contains("point times"));
+}
