@@ -38,7 +38,8 @@ vmpp_add_test(vmpp_test_unit core/test_point_noise_model.cpp core/test_plane.cpp
               core/test_so3.cpp map/test_voxel_key.cpp map/test_plane_forest.cpp map/test_voxel_hash_table.cpp
               map/test_voxel_map.cpp map/test_voxel_map_lifecycle.cpp residual/test_point_to_plane.cpp)
 vmpp_add_test(vmpp_test_examples examples/test_ply_reader.cpp examples/test_pcd_reader.cpp examples/test_datasets.cpp
-              examples/test_ieskf.cpp examples/test_voxel_grid.cpp examples/test_lidar_odometry.cpp)
+              examples/test_ieskf.cpp examples/test_voxel_grid.cpp examples/test_lidar_odometry.cpp
+              examples/test_sweep_aligner.cpp)
 target_include_directories(vmpp_test_examples PRIVATE ${PROJECT_SOURCE_DIR}/examples)
 file(MAKE_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR}/scratch)
 target_compile_definitions(vmpp_test_examples PRIVATE VMPP_TEST_SCRATCH_DIR="${CMAKE_CURRENT_BINARY_DIR}/scratch")
@@ -68,20 +69,26 @@ foreach(_case "missing|${_bad}/no_such_folder|no_such_folder: no such folder"
   set_tests_properties(vmpp_lo_bad_input_${_name} PROPERTIES FIXTURES_REQUIRED bad_kitti)
 endforeach()
 
-# vmpp_lo on the simulator, in memory (per-point times: each sweep de-skewed by its motion), its
-# defaults, the first 10 s of the forest with the spinning LiDAR: measured ATE 0.0036 m, no scan
-# unsure; the bound is ATE < 0.01 m. Where vmpp_lo does not hold yet (rosette, dynamic): README.
+# vmpp_lo on the simulator, in memory (per-point times: each sweep's start and end poses solved with
+# its points), its defaults, the first 10 s of the forest with the spinning LiDAR: measured ATE
+# 0.0038 m (0.0036 m with --deskew passes), no scan unsure; the bound is ATE < 0.01 m. Where vmpp_lo does not hold yet (rosette, dynamic): README.
 add_test(NAME vmpp_lo_sim_forest COMMAND vmpp_lo --scene forest --duration 10)
 set_tests_properties(vmpp_lo_sim_forest PROPERTIES PASS_REGULAR_EXPRESSION "\"scans\": 100, \"ate_rmse_m\": 0\\.00")
 # The corridor's first 5 s (3 m wide: the 2 m coarse level once pulled a right pose 0.9 m off at the
 # first pillar, ATE 0.19 m), with --change-detection passed through to the map: measured ATE
-# 0.0036 m, no scan unsure; the bound is ATE < 0.01 m, no scan unsure, change_detection 5.
+# 0.0041 m (0.0036 m with --deskew passes), no scan unsure; the bound is ATE < 0.01 m, no scan unsure, change_detection 5.
 add_test(NAME vmpp_lo_sim_corridor COMMAND vmpp_lo --scene corridor --duration 5 --change-detection 5)
 set_tests_properties(vmpp_lo_sim_corridor PROPERTIES PASS_REGULAR_EXPRESSION
                      "\"scans\": 50, \"ate_rmse_m\": 0\\.00[0-9]*,.*\"unsure_scans\": 0,.*\"change_detection\": 5,")
+# The corridor's first 20 s, through its first corner (scan 128: the turn rate steps from 0 to
+# 86°/s): measured ATE 0.0058 m, no scan unsure; with --deskew passes (re-de-skew by the motion
+# found, align again) 0.0333 m and 6 unsure. The bound is ATE < 0.015 m, no scan unsure.
+add_test(NAME vmpp_lo_sim_corridor_corner COMMAND vmpp_lo --scene corridor --duration 20)
+set_tests_properties(vmpp_lo_sim_corridor_corner PROPERTIES PASS_REGULAR_EXPRESSION
+                     "\"scans\": 200, \"ate_rmse_m\": 0\\.(00|01[0-4])[0-9]*,.*\"unsure_scans\": 0,")
 # The rosette's first 10 s in the forest, its map started from the sweeps of the first second
-# (--static-start 1; the scene stands still for 2 s): measured ATE 0.0102 m, where with no static
-# start one sweep's map rolls the next 1.8° (0.23 m). The bound is ATE < 0.03 m, 9 static scans.
+# (--static-start 1; the scene stands still for 2 s): measured ATE 0.0165 m (0.0102 m with
+# --deskew passes), where with no static start one sweep's map rolls the next 1.8° (0.28 m). The bound is ATE < 0.03 m, 9 static scans.
 add_test(NAME vmpp_lo_sim_forest_rosette_static_start COMMAND vmpp_lo --scene forest --lidar rosette --duration 10 --static-start 1)
 set_tests_properties(vmpp_lo_sim_forest_rosette_static_start PROPERTIES PASS_REGULAR_EXPRESSION
                      "\"scans\": 100, \"ate_rmse_m\": 0\\.0[0-2][0-9]*,.*\"static_scans\": 9,")

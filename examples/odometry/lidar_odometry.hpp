@@ -16,10 +16,14 @@
 // two further seeds — no motion and doubled motion — with doubled prior uncertainty, and the result
 // with most inliers is kept. The scan is reported as retried, and as unsure when the result is still
 // poor (few inliers, no convergence, or a degenerate information matrix).
+//
+// For sweeps whose points carry their times, alignSweep() then solves the sweep's start and end
+// poses with its points (sweep_aligner.hpp), so that the de-skew follows the motion found.
 #pragma once
 
 #include <algorithm>
 #include <chrono>
+#include <cmath>
 #include <cstddef>
 #include <memory>
 #include <stdexcept>
@@ -31,6 +35,7 @@
 #include <vmpp/residual/point_to_plane.hpp>
 
 #include "odometry/gauss_newton_aligner.hpp"
+#include "odometry/sweep_aligner.hpp"
 
 namespace vmpp_examples {
 
@@ -51,6 +56,13 @@ struct LidarOdometrySettings {
   /// A scan is reported unsure below this inlier fraction or this relative minimum information.
   double unsure_inlier_fraction = 0.2;
   double unsure_relative_information = 1e-4;
+  /// alignSweep(): the continuity prior ties the sweep's start to the previous pose with that pose's
+  /// covariance plus these (1σ). H⁻¹ of a converged alignment (micrometres) is far tighter than its
+  /// real error against the map; these are of that error's size (about 1 mm and 0.02° on the
+  /// simulated scenes). Measured on the simulator (README): looser ties (0.001 rad / 3 mm, 0.01 rad /
+  /// 3 cm) let the start wander and lose accuracy on the street and the forest.
+  double continuity_rotation_sigma_rad = 0.0003;
+  double continuity_translation_sigma_m = 0.001;
 
   void validate() const {
     map.validate();
@@ -62,6 +74,10 @@ struct LidarOdometrySettings {
     if (coarse_stride == 0) throw std::invalid_argument("LidarOdometrySettings::coarse_stride must be >= 1");
     if (coarse_iterations < 1) throw std::invalid_argument("LidarOdometrySettings::coarse_iterations must be >= 1");
     if (!(fine_prior_scale > 0.0)) throw std::invalid_argument("LidarOdometrySettings::fine_prior_scale must be > 0");
+    if (!(continuity_rotation_sigma_rad > 0.0) || !std::isfinite(continuity_rotation_sigma_rad))
+      throw std::invalid_argument("LidarOdometrySettings::continuity_rotation_sigma_rad must be finite and > 0");
+    if (!(continuity_translation_sigma_m > 0.0) || !std::isfinite(continuity_translation_sigma_m))
+      throw std::invalid_argument("LidarOdometrySettings::continuity_translation_sigma_m must be finite and > 0");
   }
 };
 
@@ -124,6 +140,42 @@ class LidarOdometry {
     return alignFrom(scan_body, T_world_body_predicted, motion);
   }
 
+  /// Continuous-time alignment of a sweep whose points carry their times (sweep_aligner.hpp), from
+  /// `rigid` = align() of the same sweep de-skewed by some motion: the sweep's start and end are
+  /// solved together at the fine level, each point placed by the pose at its own time, the start
+  /// tied to the previous pose (continuity prior: its covariance plus the settings' continuity
+  /// sigmas). Returns the end pose with align()'s flags (retried carried over from `rigid`) and
+  /// fills scan_end with the sweep in the end frame: insert() that scan with the result. The first
+  /// scan, an empty sweep and a `rigid` that is not an alignment are returned as they are, with
+  /// scan_end the sweep's points as given (the caller's de-skew is then all there is).
+  ScanResult alignSweep(const std::vector<SweepPoint>& sweep, const ScanResult& rigid,
+                        std::vector<Eigen::Vector3d>& scan_end) {
+    if (poses_.empty() || sweep.empty() || !rigid.aligned) {
+      scan_end.clear();
+      for (const SweepPoint& sp : sweep) scan_end.push_back(sp.p_body);
+      return rigid;
+    }
+    Eigen::Matrix<double, 6, 6> cov_begin = last_covariance_;
+    cov_begin.topLeftCorner<3, 3>().diagonal().array() += s_.continuity_rotation_sigma_rad * s_.continuity_rotation_sigma_rad;
+    cov_begin.bottomRightCorner<3, 3>().diagonal().array() +=
+        s_.continuity_translation_sigma_m * s_.continuity_translation_sigma_m;
+    AlignSettings a = s_.align;
+    if (!s_.coarse_voxels_m.empty()) {  // as the fine level after coarse levels starts
+      a.prior_rotation_sigma_rad *= s_.fine_prior_scale;
+      a.prior_translation_sigma_m *= s_.fine_prior_scale;
+    }
+    const SweepAlignResult res = alignSweepToMap(*fine_matcher_, sweep, noise_, SweepMotion(poses_.back(), rigid.T_world_body),
+                                                 poses_.back(), cov_begin, a, residuals_, scan_end);
+    ScanResult out = rigid;
+    out.T_world_body = res.end.T_world_body;
+    out.covariance = res.end.covariance;
+    out.inlier_fraction = double(res.end.residuals) / double(sweep.size());
+    out.iterations = res.end.iterations;
+    out.unsure = !res.end.converged || out.inlier_fraction < s_.unsure_inlier_fraction ||
+                 res.end.relative_min_information < s_.unsure_relative_information;
+    return out;
+  }
+
   /// The map half of process(): inserts scan_body at aligned.T_world_body with aligned.covariance
   /// and appends the pose to the trajectory; `aligned` comes from align() for this scan (or from the
   /// caller's own estimate). Returns it with ms_insert set.
@@ -134,6 +186,7 @@ class LidarOdometry {
     for (auto& m : coarse_) m->insert(scan_body, aligned.T_world_body, noise_, aligned.covariance);
     aligned.ms_insert = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t_insert).count();
     poses_.push_back(aligned.T_world_body);
+    last_covariance_ = aligned.covariance;
     return aligned;
   }
 
@@ -245,6 +298,7 @@ class LidarOdometry {
   std::vector<std::unique_ptr<vmpp::VoxelMapd>> coarse_;
   std::vector<std::unique_ptr<vmpp::PointToPlaneMatcher<double>>> coarse_matchers_;
   std::vector<Eigen::Isometry3d> poses_;
+  Eigen::Matrix<double, 6, 6> last_covariance_ = Eigen::Matrix<double, 6, 6>::Zero();  ///< of poses_.back()
   std::vector<double> fractions_;
   std::vector<Eigen::Vector3d> sparse_;
   std::vector<vmpp::PointToPlaneResidual<double>> residuals_;  ///< match buffer, reused by every alignment

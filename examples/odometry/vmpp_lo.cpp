@@ -42,6 +42,7 @@ int main(int argc, char** argv) {
   unsigned seed = 1;
   double duration_s = 0, static_start_s = 0;
   int deskew_passes = 2;
+  std::string deskew_mode = "continuous";
   double leaf_m = 0.3, first_leaf_m = 0.1, min_range_m = 0.5, max_range_m = 80.0;
   vmpp_examples::LidarOdometrySettings lo;
   auto& map_settings = lo.map;
@@ -64,6 +65,17 @@ int main(int argc, char** argv) {
                  "with per-point times (--scene): align each sweep this often, de-skewed first by the last motion, "
                  "then by the motion the previous pass found")
       ->check(CLI::Range(1, 10));
+  app.add_option("--deskew", deskew_mode,
+                 "with per-point times: 'continuous' solves each sweep's start and end poses with its points "
+                 "(after a rigid alignment of the sweep de-skewed by the last motion); 'passes' aligns rigidly "
+                 "--deskew-passes times, de-skewing by the motion the previous pass found")
+      ->check(CLI::IsMember({"continuous", "passes"}));
+  app.add_option("--continuity-rotation", lo.continuity_rotation_sigma_rad,
+                 "continuous de-skew: sigma of the sweep start's rotation about the previous pose, rad")
+      ->check(CLI::PositiveNumber);
+  app.add_option("--continuity-translation", lo.continuity_translation_sigma_m,
+                 "continuous de-skew: sigma of the sweep start's position about the previous pose, m")
+      ->check(CLI::PositiveNumber);
   app.add_option("--static-start", static_start_s,
                  "the sensor stands still for this many seconds from the first scan: those scans go into the map at "
                  "the first pose, unaligned (needs scan times: --scene, or DIR/times.txt)")
@@ -161,12 +173,35 @@ int main(int argc, char** argv) {
         return std::vector<Eigen::Vector3d>(pts.begin(), pts.end());
       };
       ms_down.push_back(0.0);
-      // De-skew (per-point times only): first by the motion of the last two poses, then by the
-      // motion each pass of alignment gives for this sweep.
+      // De-skew (per-point times only): first by the motion of the last two poses; then either the
+      // sweep's start and end are solved with its points (continuous), or it is de-skewed again by
+      // the motion each pass of alignment gives (passes).
       const bool deskew = !dt_s.empty() && period_s > 0;
+      const bool continuous = deskew && deskew_mode == "continuous";
       const auto& poses = odom.poses();
       Eigen::Isometry3d motion = odom.lastMotion();
-      std::vector<Eigen::Vector3d> scan = prepare(deskew ? &motion : nullptr);
+      std::vector<Eigen::Vector3d> scan;
+      std::vector<vmpp_examples::SweepPoint> sweep;
+      if (continuous) {
+        // Down-sampled on the de-skewed sweep, each cell with its mean time; its point in the body
+        // frame at that time is the cell's centroid moved back by the same motion.
+        const auto t_prep = Clock::now();
+        std::vector<Eigen::Vector3f> finite;
+        std::vector<float> finite_dt;
+        for (std::size_t j = 0; j < raw.size() && j < dt_s.size(); ++j)
+          if (raw[j].allFinite()) finite.push_back(raw[j]), finite_dt.push_back(dt_s[j]);
+        const auto cells = vmpp_examples::voxelGridDownsampleTimed(
+            vmpp_examples::deskewConstantMotion(finite, finite_dt, period_s, motion), finite_dt, leaf, min_range_m,
+            max_range_m);
+        const vmpp_examples::ConstantMotionInSweep m(period_s, motion);
+        for (const auto& c : cells) {
+          scan.push_back(c.p);
+          sweep.push_back({m.T_end_body(c.t_s).inverse() * c.p, std::clamp(c.t_s / period_s, 0.0, 1.0)});
+        }
+        ms_down.back() += msSince(t_prep);
+      } else {
+        scan = prepare(deskew ? &motion : nullptr);
+      }
 
       t0 = Clock::now();
       double ms_prepare_in_register = 0;
@@ -181,8 +216,13 @@ int main(int argc, char** argv) {
       } else {
         r = odom.align(scan);
       }
+      if (continuous && r.aligned) {
+        std::vector<Eigen::Vector3d> scan_end;
+        r = odom.alignSweep(sweep, r, scan_end);
+        scan = std::move(scan_end);
+      }
       // Only a motion the alignment is sure of is worth de-skewing by.
-      for (int pass = 1; deskew && r.aligned && !r.unsure && pass < deskew_passes; ++pass) {
+      for (int pass = 1; deskew && !continuous && r.aligned && !r.unsure && pass < deskew_passes; ++pass) {
         motion = poses.back().inverse() * r.T_world_body;
         const double before = ms_down.back();
         scan = prepare(&motion);
@@ -241,7 +281,7 @@ int main(int argc, char** argv) {
        << ", \"peak_rss_mb\": " << double(ru.ru_maxrss) / 1024.0 << ", \"fathers\": " << st.fathers
        << ", \"planar_voxels\": " << st.planar_voxels << ", \"unsure_scans\": " << unsure << ", \"retried_scans\": " << retried
        << ", \"static_scans\": " << static_scans << ", \"change_detection\": " << map_settings.change_hits << ", \"merging\": " << (no_merging ? "false" : "true") << ", \"fusion\": \"" << fusion << "\"";
-    if (sim) js << ", \"scene\": \"" << scene << "\", \"lidar\": \"" << lidar << "\", \"deskew_passes\": " << deskew_passes;
+    if (sim) js << ", \"scene\": \"" << scene << "\", \"lidar\": \"" << lidar << "\", \"deskew\": \"" << deskew_mode << "\", \"deskew_passes\": " << deskew_passes;
     js << "}";
     if (!summary_path.empty()) {
       std::ofstream sf(summary_path);

@@ -1,0 +1,213 @@
+// vmpp examples — continuous-time alignment of one LiDAR sweep to a VoxelMap: the sweep's points were
+// measured at different times, so the unknowns are the body's poses at the sweep's start and at its
+// end, and each point is placed by the pose interpolated at its own time (the model of CT-ICP,
+// Dellenbach et al., ICRA 2022). Solving both poses with the points keeps the sweep's shape and its
+// place consistent; de-skewing by a motion and then aligning the de-skewed sweep rigidly, again and
+// again, is the fixed-point iteration of the same problem, and it does not converge where the motion
+// changes fast (see README, "vmpp_lo on the simulator").
+//
+//   T(s) = (R_b·Exp(s·φ), (1 − s)·t_b + s·t_e),  φ = Log(R_bᵀ R_e),  s ∈ [0, 1] the point's time
+//   as a fraction of the sweep. Perturbations as the residual API's: R·Exp(δθ) (body), t + δt (world),
+//   for the start [δθ_b δt_b] and the end [δθ_e δt_e]: a 12-vector.
+//
+// A continuity prior ties the start to the previous sweep's end (the two are the same instant).
+#pragma once
+
+#include <algorithm>
+#include <cmath>
+#include <cstddef>
+#include <stdexcept>
+#include <vector>
+
+#include <Eigen/Dense>
+#include <Eigen/Geometry>
+
+#include <vmpp/core/so3.hpp>
+#include <vmpp/residual/point_to_plane.hpp>
+
+#include "odometry/gauss_newton_aligner.hpp"
+
+namespace vmpp_examples {
+
+/// Log of a rotation matrix as a rotation vector.
+inline Eigen::Vector3d so3Log(const Eigen::Matrix3d& R) {
+  const Eigen::AngleAxisd aa(R);
+  return aa.angle() * aa.axis();
+}
+
+/// The body's motion through one sweep: the poses at its start and at its end, interpolated at
+/// constant rate in between (the header's T(s)).
+class SweepMotion {
+ public:
+  SweepMotion(const Eigen::Isometry3d& T_world_begin, const Eigen::Isometry3d& T_world_end)
+      : Tb_(T_world_begin), Te_(T_world_end), phi_(so3Log(Tb_.linear().transpose() * Te_.linear())) {
+    const Eigen::Matrix3d Jr = vmpp::so3RightJacobian<double>(phi_);
+    Jr_inv_ = Jr.inverse();
+    Jl_inv_ = Jr_inv_.transpose();  // J_l(φ) = J_r(φ)ᵀ
+  }
+
+  const Eigen::Isometry3d& begin() const { return Tb_; }
+  const Eigen::Isometry3d& end() const { return Te_; }
+
+  /// T_world_body at fraction s of the sweep.
+  Eigen::Isometry3d at(double s) const {
+    Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
+    T.linear() = Tb_.linear() * vmpp::so3Exp<double>(s * phi_);
+    T.translation() = (1.0 - s) * Tb_.translation() + s * Te_.translation();
+    return T;
+  }
+
+  /// How the rotation at s moves with the ends', to first order: R(s) → R(s)·Exp(A_b δθ_b + A_e δθ_e)
+  /// for R_b → R_b·Exp(δθ_b) and R_e → R_e·Exp(δθ_e). With Log(Exp(φ)Exp(δ)) ≈ φ + J_r⁻¹(φ)δ and
+  /// Log(Exp(−δ)Exp(φ)) ≈ φ − J_l⁻¹(φ)δ:
+  ///   A_e = s·J_r(sφ)·J_r⁻¹(φ),  A_b = Exp(−sφ) − s·J_r(sφ)·J_l⁻¹(φ)   (A_b = I, A_e = 0 at s = 0;
+  ///   A_b = 0, A_e = I at s = 1).
+  void rotationJacobians(double s, Eigen::Matrix3d& A_b, Eigen::Matrix3d& A_e) const {
+    const Eigen::Matrix3d Jr_s = vmpp::so3RightJacobian<double>(s * phi_);
+    A_e = s * Jr_s * Jr_inv_;
+    A_b = vmpp::so3Exp<double>(-s * phi_) - s * Jr_s * Jl_inv_;
+  }
+
+  /// ∂h/∂[δθ_b δt_b δθ_e δt_e] of a point-to-plane residual h = n̂ᵀ(T(s)·p_body − c) for the point
+  /// p_body measured at s, against a plane of world normal n̂ (fixed).
+  Eigen::Matrix<double, 1, 12> residualJacobian(const Eigen::Vector3d& n_world, const Eigen::Vector3d& p_body,
+                                                double s) const {
+    Eigen::Matrix3d A_b, A_e;
+    rotationJacobians(s, A_b, A_e);
+    const Eigen::Matrix3d R_s = Tb_.linear() * vmpp::so3Exp<double>(s * phi_);
+    // ∂h/∂δθ at s (body perturbation): −n̂ᵀ R(s) [p]×, as the residual API's J_pose.
+    const Eigen::RowVector3d J_rot = -n_world.transpose() * R_s * vmpp::skew<double>(p_body);
+    Eigen::Matrix<double, 1, 12> J;
+    J << J_rot * A_b, (1.0 - s) * n_world.transpose(), J_rot * A_e, s * n_world.transpose();
+    return J;
+  }
+
+  /// The same motion with a 12-vector step applied to both ends.
+  SweepMotion updated(const Eigen::Matrix<double, 12, 1>& delta) const {
+    Eigen::Isometry3d b = Tb_, e = Te_;
+    b.linear() = orthonormal(b.linear() * vmpp::so3Exp<double>(delta.segment<3>(0)));
+    b.translation() += delta.segment<3>(3);
+    e.linear() = orthonormal(e.linear() * vmpp::so3Exp<double>(delta.segment<3>(6)));
+    e.translation() += delta.segment<3>(9);
+    return SweepMotion(b, e);
+  }
+
+ private:
+  static Eigen::Matrix3d orthonormal(const Eigen::Matrix3d& R) { return Eigen::Quaterniond(R).normalized().toRotationMatrix(); }
+
+  Eigen::Isometry3d Tb_, Te_;
+  Eigen::Vector3d phi_;
+  Eigen::Matrix3d Jr_inv_, Jl_inv_;
+};
+
+/// A sweep's point with the fraction of the sweep at which it was measured.
+struct SweepPoint {
+  Eigen::Vector3d p_body;  ///< in the body frame at its own time
+  double s;                ///< time since the sweep's start / sweep period, in [0, 1]
+};
+
+struct SweepAlignResult {
+  /// The end pose, its covariance (the end's block of the 12×12 H⁻¹, [δθ_e δt_e]), iterations,
+  /// residuals, convergence, and the end block's relative minimum information.
+  AlignResult end;
+  Eigen::Isometry3d T_world_begin = Eigen::Isometry3d::Identity();
+};
+
+/// Aligns a sweep to the map, both ends free, from `start` (e.g. the previous sweep's end and the
+/// rigid alignment of this sweep). The continuity prior is the start's Gaussian about
+/// T_world_begin_prior with covariance cov_begin_prior ([δθ δt], on Log(R_priorᵀR_b) and t_b − t_prior).
+/// The gate and the Huber kernel are alignToMap's, on the end pose (AlignSettings' prior sigmas
+/// for it, halving every iteration). `scan_end` receives the points in the end frame for the final
+/// motion, T_end⁻¹·T(s)·p: the de-skewed sweep to insert at the end pose. `residuals` is the
+/// matcher's buffer (pass the same one every call).
+inline SweepAlignResult alignSweepToMap(const vmpp::PointToPlaneMatcher<double>& matcher,
+                                        const std::vector<SweepPoint>& sweep, const vmpp::PointNoiseModeld& noise,
+                                        const SweepMotion& start, const Eigen::Isometry3d& T_world_begin_prior,
+                                        const Eigen::Matrix<double, 6, 6>& cov_begin_prior, const AlignSettings& a,
+                                        std::vector<vmpp::PointToPlaneResidual<double>>& residuals,
+                                        std::vector<Eigen::Vector3d>& scan_end) {
+  using Mat6 = Eigen::Matrix<double, 6, 6>;
+  using Mat12 = Eigen::Matrix<double, 12, 12>;
+  using Vec12 = Eigen::Matrix<double, 12, 1>;
+  const Eigen::LDLT<Mat6> prior_ldlt(cov_begin_prior);
+  if (prior_ldlt.info() != Eigen::Success || !cov_begin_prior.allFinite())
+    throw std::invalid_argument("alignSweepToMap: cov_begin_prior is not a finite positive definite covariance");
+  const Mat6 info_begin = prior_ldlt.solve(Mat6::Identity());
+
+  SweepMotion m = start;
+  const auto placeInEnd = [&](const SweepMotion& mo) {
+    scan_end.resize(sweep.size());
+    const Eigen::Isometry3d T_end_world = mo.end().inverse();
+    for (std::size_t j = 0; j < sweep.size(); ++j) scan_end[j] = T_end_world * (mo.at(sweep[j].s) * sweep[j].p_body);
+  };
+  SweepAlignResult res;
+  res.end.T_world_body = m.end();
+  res.T_world_begin = m.begin();
+  Mat6 prior = Mat6::Zero();
+  prior.topLeftCorner<3, 3>().diagonal().setConstant(a.prior_rotation_sigma_rad * a.prior_rotation_sigma_rad);
+  prior.bottomRightCorner<3, 3>().diagonal().setConstant(a.prior_translation_sigma_m * a.prior_translation_sigma_m);
+  Mat6 cov_gate = prior;
+  res.end.covariance = prior;
+  Vec12 last_delta = Vec12::Zero();
+  for (int it = 0; it < a.max_iterations; ++it) {
+    res.end.iterations = it + 1;
+    placeInEnd(m);
+    matcher.matchAll(scan_end, m.end(), noise, residuals, &cov_gate);
+    res.end.residuals = residuals.size();
+    if (residuals.size() < 6) return res;
+    Mat12 H = Mat12::Zero();
+    Vec12 g = Vec12::Zero();
+    for (const auto& r : residuals) {
+      const SweepPoint& sp = sweep[r.point_index];
+      const double spread2 = r.variance + (r.J_pose * cov_gate * r.J_pose.transpose())(0, 0);
+      const double z = std::abs(r.h) / std::sqrt(spread2);
+      const double w = (z <= a.huber_k ? 1.0 : a.huber_k / z) / r.variance;
+      const Eigen::Matrix<double, 1, 12> J = m.residualJacobian(r.normal_world, sp.p_body, sp.s);
+      H.noalias() += w * J.transpose() * J;
+      g.noalias() += w * J.transpose() * r.h;
+    }
+    // Continuity: r_c = [Log(R_priorᵀ R_b); t_b − t_prior], ∂r_c/∂δθ_b = J_r⁻¹(Log(…)), ∂r_c/∂δt_b = I.
+    Eigen::Matrix<double, 6, 1> r_c;
+    r_c.head<3>() = so3Log(T_world_begin_prior.linear().transpose() * m.begin().linear());
+    r_c.tail<3>() = m.begin().translation() - T_world_begin_prior.translation();
+    Mat6 J_c = Mat6::Identity();
+    J_c.topLeftCorner<3, 3>() = vmpp::so3RightJacobian<double>(r_c.head<3>()).inverse();
+    H.topLeftCorner<6, 6>() += J_c.transpose() * info_begin * J_c;
+    g.head<6>() += J_c.transpose() * info_begin * r_c;
+
+    const Eigen::LDLT<Mat12> ldlt(H);
+    Vec12 delta = -ldlt.solve(g);
+    if (!delta.allFinite()) return res;
+    // Re-matching can alternate between two associations of equal merit (a point on the border of
+    // two voxels' planes): the step then flips sign from one iteration to the next and never falls
+    // below the thresholds. Measured on the simulated corridor: a 2-cycle of 2·10⁻⁵ rad steps.
+    // A small step that undoes the last one ends the iterations halfway between the two.
+    const bool small = delta.segment<3>(6).norm() < 10 * a.converged_rotation_rad &&
+                       delta.segment<3>(9).norm() < 10 * a.converged_translation_m;
+    const bool flipped = it > 0 && (delta + last_delta).norm() < 0.1 * delta.norm();
+    if (small && flipped) delta *= 0.5;
+    last_delta = delta;
+    m = m.updated(delta);
+    res.end.T_world_body = m.end();
+    res.T_world_begin = m.begin();
+    const Mat12 cov = ldlt.solve(Mat12::Identity());
+    res.end.covariance = cov.bottomRightCorner<6, 6>();
+    const Eigen::SelfAdjointEigenSolver<Mat6> es(res.end.covariance, Eigen::EigenvaluesOnly);
+    // The end's information is the inverse of its marginal covariance.
+    res.end.relative_min_information = es.eigenvalues()(0) / es.eigenvalues()(5);
+    prior *= 0.25;  // σ halves
+    cov_gate = prior + res.end.covariance;
+    const bool below = delta.segment<3>(6).norm() < a.converged_rotation_rad &&
+                       delta.segment<3>(9).norm() < a.converged_translation_m &&
+                       delta.segment<3>(0).norm() < a.converged_rotation_rad &&
+                       delta.segment<3>(3).norm() < a.converged_translation_m;
+    if (below || (small && flipped)) {
+      res.end.converged = true;
+      break;
+    }
+  }
+  placeInEnd(m);
+  return res;
+}
+
+}  // namespace vmpp_examples
