@@ -3,8 +3,9 @@
 // end, and each point is placed by the pose interpolated at its own time (the model of CT-ICP,
 // Dellenbach et al., ICRA 2022). Solving both poses with the points keeps the sweep's shape and its
 // place consistent; de-skewing by a motion and then aligning the de-skewed sweep rigidly, again and
-// again, is the fixed-point iteration of the same problem, and it does not converge where the motion
-// changes fast (see README, "vmpp_lo on the simulator").
+// again, is the fixed-point iteration of the same problem, and on the simulated corridor and street
+// more than two such passes made vmpp_lo worse, up to losing the track (README, "vmpp_lo on the
+// simulator").
 //
 //   T(s) = (R_b·Exp(s·φ), (1 − s)·t_b + s·t_e),  φ = Log(R_bᵀ R_e),  s ∈ [0, 1] the point's time
 //   as a fraction of the sweep. Perturbations as the residual API's: R·Exp(δθ) (body), t + δt (world),
