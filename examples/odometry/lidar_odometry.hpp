@@ -159,13 +159,8 @@ class LidarOdometry {
     cov_begin.topLeftCorner<3, 3>().diagonal().array() += s_.continuity_rotation_sigma_rad * s_.continuity_rotation_sigma_rad;
     cov_begin.bottomRightCorner<3, 3>().diagonal().array() +=
         s_.continuity_translation_sigma_m * s_.continuity_translation_sigma_m;
-    AlignSettings a = s_.align;
-    if (!s_.coarse_voxels_m.empty()) {  // as the fine level after coarse levels starts
-      a.prior_rotation_sigma_rad *= s_.fine_prior_scale;
-      a.prior_translation_sigma_m *= s_.fine_prior_scale;
-    }
     const SweepAlignResult res = alignSweepToMap(*fine_matcher_, sweep, noise_, SweepMotion(poses_.back(), rigid.T_world_body),
-                                                 poses_.back(), cov_begin, a, residuals_, scan_end);
+                                                 poses_.back(), cov_begin, fineSettings(1.0), residuals_, scan_end);
     ScanResult out = rigid;
     out.T_world_body = res.end.T_world_body;
     out.covariance = res.end.covariance;
@@ -260,6 +255,17 @@ class LidarOdometry {
     return fine_matcher_->matchAll(sparse_, T, noise_, residuals_);
   }
 
+  /// The fine level's settings: after coarse levels its prior starts at fine_prior_scale · widen of
+  /// AlignSettings' sigmas.
+  AlignSettings fineSettings(double widen) const {
+    AlignSettings fine = s_.align;
+    if (!s_.coarse_voxels_m.empty()) {
+      fine.prior_rotation_sigma_rad *= s_.fine_prior_scale * widen;
+      fine.prior_translation_sigma_m *= s_.fine_prior_scale * widen;
+    }
+    return fine;
+  }
+
   AlignResult coarseToFine(const std::vector<Eigen::Vector3d>& scan, const Eigen::Isometry3d& T_start, double widen) {
     Eigen::Isometry3d T = T_start;
     AlignSettings a = s_.align;
@@ -283,12 +289,7 @@ class LidarOdometry {
     // centimetre by 0.9 m and 8°. The fine map is the judge: if it explains fewer points at the
     // coarse result than at the start, the fine level starts from the start.
     if (L > 0 && fineSupport(T) < fineSupport(T_start)) T = T_start;
-    AlignSettings fine = s_.align;
-    if (L > 0) {
-      fine.prior_rotation_sigma_rad *= s_.fine_prior_scale * widen;
-      fine.prior_translation_sigma_m *= s_.fine_prior_scale * widen;
-    }
-    return alignToMap(*fine_matcher_, scan, noise_, T, fine, residuals_);
+    return alignToMap(*fine_matcher_, scan, noise_, T, fineSettings(widen), residuals_);
   }
 
   LidarOdometrySettings s_;

@@ -18,6 +18,7 @@
 #include <cmath>
 #include <cstddef>
 #include <stdexcept>
+#include <string>
 #include <vector>
 
 #include <Eigen/Dense>
@@ -26,7 +27,9 @@
 #include <vmpp/core/so3.hpp>
 #include <vmpp/residual/point_to_plane.hpp>
 
+#include "odometry/deskew.hpp"
 #include "odometry/gauss_newton_aligner.hpp"
+#include "odometry/voxel_grid.hpp"
 
 namespace vmpp_examples {
 
@@ -106,6 +109,41 @@ struct SweepPoint {
   Eigen::Vector3d p_body;  ///< in the body frame at its own time
   double s;                ///< time since the sweep's start / sweep period, in [0, 1]
 };
+
+/// A sweep as the alignment takes it: `scan`, the cloud de-skewed into the end frame for a rigid
+/// alignment, and `sweep`, each of its points in the body frame at its time.
+struct PreparedSweep {
+  std::vector<Eigen::Vector3d> scan;
+  std::vector<SweepPoint> sweep;
+};
+
+/// Prepares a sweep from its raw points (body frame at their own times dt_s, seconds after the
+/// sweep's start): de-skewed by `motion` at constant rate (deskewConstantMotion), down-sampled with
+/// each cell's mean time (voxelGridDownsampleTimed), and each cell's body point at that time
+/// recovered by the same motion. Non-finite points are dropped with their times; throws
+/// std::invalid_argument when the sizes differ.
+template <typename PointT>
+PreparedSweep prepareSweep(const std::vector<PointT>& points_body, const std::vector<float>& dt_s, double period_s,
+                           const Eigen::Isometry3d& motion, double leaf_m, double min_range_m, double max_range_m) {
+  if (dt_s.size() != points_body.size())
+    throw std::invalid_argument("prepareSweep: " + std::to_string(points_body.size()) + " points but " +
+                                std::to_string(dt_s.size()) + " point times");
+  std::vector<PointT> finite;
+  std::vector<float> finite_dt;
+  for (std::size_t j = 0; j < points_body.size(); ++j)
+    if (points_body[j].allFinite()) finite.push_back(points_body[j]), finite_dt.push_back(dt_s[j]);
+  const auto cells = voxelGridDownsampleTimed(deskewConstantMotion(finite, finite_dt, period_s, motion), finite_dt,
+                                              leaf_m, min_range_m, max_range_m);
+  const ConstantMotionInSweep m(period_s, motion);
+  PreparedSweep out;
+  out.scan.reserve(cells.size());
+  out.sweep.reserve(cells.size());
+  for (const auto& c : cells) {
+    out.scan.push_back(c.p);
+    out.sweep.push_back({m.T_end_body(c.t_s).inverse() * c.p, std::clamp(c.t_s / period_s, 0.0, 1.0)});
+  }
+  return out;
+}
 
 struct SweepAlignResult {
   /// The end pose, its covariance (the end's block of the 12×12 H⁻¹, [δθ_e δt_e]), iterations,

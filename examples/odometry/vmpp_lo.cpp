@@ -183,21 +183,12 @@ int main(int argc, char** argv) {
       std::vector<Eigen::Vector3d> scan;
       std::vector<vmpp_examples::SweepPoint> sweep;
       if (continuous) {
-        // Down-sampled on the de-skewed sweep, each cell with its mean time; its point in the body
-        // frame at that time is the cell's centroid moved back by the same motion.
+        // Down-sampled on the de-skewed sweep, each cell with its mean time and its body point at
+        // that time.
         const auto t_prep = Clock::now();
-        std::vector<Eigen::Vector3f> finite;
-        std::vector<float> finite_dt;
-        for (std::size_t j = 0; j < raw.size() && j < dt_s.size(); ++j)
-          if (raw[j].allFinite()) finite.push_back(raw[j]), finite_dt.push_back(dt_s[j]);
-        const auto cells = vmpp_examples::voxelGridDownsampleTimed(
-            vmpp_examples::deskewConstantMotion(finite, finite_dt, period_s, motion), finite_dt, leaf, min_range_m,
-            max_range_m);
-        const vmpp_examples::ConstantMotionInSweep m(period_s, motion);
-        for (const auto& c : cells) {
-          scan.push_back(c.p);
-          sweep.push_back({m.T_end_body(c.t_s).inverse() * c.p, std::clamp(c.t_s / period_s, 0.0, 1.0)});
-        }
+        auto prepared = vmpp_examples::prepareSweep(raw, dt_s, period_s, motion, leaf, min_range_m, max_range_m);
+        scan = std::move(prepared.scan);
+        sweep = std::move(prepared.sweep);
         ms_down.back() += msSince(t_prep);
       } else {
         scan = prepare(deskew ? &motion : nullptr);

@@ -124,17 +124,9 @@ TEST_CASE("alignSweepToMap: a corner sweep de-skewed by the wrong turn rate", "[
   const double period = s.t_end - s.t_start;
   // The sweep as the odometry sees it before it knows the turn: de-skewed by the last sweep's
   // motion (straight on), down-sampled with the cells' mean times, each cell's body point at its time
-  // recovered by the same motion (as vmpp_lo does).
+  // recovered by the same motion (prepareSweep, as vmpp_lo does).
   const Eigen::Isometry3d last_motion = truth(s.t_start - period).inverse() * truth(s.t_start);
-  const auto cells = vmpp_examples::voxelGridDownsampleTimed(
-      vmpp_examples::deskewConstantMotion(s.points_lidar, s.dt_s, period, last_motion), s.dt_s, 0.3, 0.5, 80.0);
-  const vmpp_examples::ConstantMotionInSweep cv(period, last_motion);
-  std::vector<Eigen::Vector3d> rigid_scan;
-  std::vector<vmpp_examples::SweepPoint> sweep;
-  for (const auto& c : cells) {
-    rigid_scan.push_back(c.p);
-    sweep.push_back({cv.T_end_body(c.t_s).inverse() * c.p, c.t_s / period});
-  }
+  const auto [rigid_scan, sweep] = vmpp_examples::prepareSweep(s.points_lidar, s.dt_s, period, last_motion, 0.3, 0.5, 80.0);
   REQUIRE(sweep.size() > 1000);
   vmpp_examples::AlignSettings a;
   a.prior_rotation_sigma_rad *= 0.5;
@@ -204,15 +196,7 @@ TEST_CASE("LidarOdometry::alignSweep: pass-through cases, settings, and a sweep 
     const vmpp_sim::SimulatedScan s = sim.scan(k);
     const double period = s.t_end - s.t_start;
     const Eigen::Isometry3d motion = odom.lastMotion();
-    const auto cells = vmpp_examples::voxelGridDownsampleTimed(
-        vmpp_examples::deskewConstantMotion(s.points_lidar, s.dt_s, period, motion), s.dt_s, 0.3, 0.5, 80.0);
-    const vmpp_examples::ConstantMotionInSweep cv(period, motion);
-    std::vector<Eigen::Vector3d> scan;
-    std::vector<vmpp_examples::SweepPoint> sweep;
-    for (const auto& c : cells) {
-      scan.push_back(c.p);
-      sweep.push_back({cv.T_end_body(c.t_s).inverse() * c.p, c.t_s / period});
-    }
+    const auto [scan, sweep] = vmpp_examples::prepareSweep(s.points_lidar, s.dt_s, period, motion, 0.3, 0.5, 80.0);
     const vmpp_examples::ScanResult rigid = odom.align(scan);
     // A result that is not an alignment is returned as it is, the sweep's points passed through.
     vmpp_examples::ScanResult not_aligned = rigid;
