@@ -13,6 +13,11 @@ find_package(nanoflann REQUIRED)
 vmpp_add_benchmark(vmpp_bench_match bench_match.cpp)
 target_link_libraries(vmpp_bench_match PRIVATE nanoflann::nanoflann)
 
+# Continuous-time sweep alignment against the rigid one (the odometry example's headers and the
+# simulator: header-only, from examples/).
+vmpp_add_benchmark(vmpp_bench_sweep_align bench_sweep_align.cpp)
+target_include_directories(vmpp_bench_sweep_align PRIVATE ${PROJECT_SOURCE_DIR}/examples)
+
 if(NOT CMAKE_BUILD_TYPE STREQUAL "Release" AND NOT CMAKE_CONFIGURATION_TYPES)
   message(STATUS "vmpp: benchmarks are configured without CMAKE_BUILD_TYPE=Release; figures will not be representative")
 endif()
@@ -23,6 +28,7 @@ endif()
 if(VMPP_BUILD_TESTS)
   add_test(NAME benchmark_smoke_plane COMMAND vmpp_bench_plane --benchmark_min_time=0.001)
   add_test(NAME benchmark_smoke_match COMMAND vmpp_bench_match --benchmark_min_time=0.001)
+  add_test(NAME benchmark_smoke_sweep_align COMMAND vmpp_bench_sweep_align --benchmark_min_time=0.001)
   # The face-margin build has no 10^4-point case; its 10^5 one runs. (Every 10^5 case: 17 s of the
   # suite's time, where these take 7 s.)
   add_test(NAME benchmark_smoke_voxel_map

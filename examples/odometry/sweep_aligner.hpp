@@ -39,6 +39,27 @@ inline Eigen::Vector3d so3Log(const Eigen::Matrix3d& R) {
   return aa.angle() * aa.axis();
 }
 
+/// Exp(w) and the right Jacobian J_r(w) together (Rodrigues' coefficients shared): the same
+/// functions as vmpp::so3Exp and vmpp::so3RightJacobian, with one sin and one cos for both.
+inline void so3ExpAndRightJacobian(const Eigen::Vector3d& w, Eigen::Matrix3d& E, Eigen::Matrix3d& Jr) {
+  const double a2 = w.squaredNorm();
+  const Eigen::Matrix3d W = vmpp::skew<double>(w);
+  const Eigen::Matrix3d W2 = W * W;
+  double c1, c2, c3;  // sin(a)/a, (1 − cos a)/a², (a − sin a)/a³
+  if (a2 < 1e-12) {
+    c1 = 1.0;
+    c2 = 0.5;
+    c3 = 1.0 / 6.0;
+  } else {
+    const double a = std::sqrt(a2), sa = std::sin(a), ca = std::cos(a);
+    c1 = sa / a;
+    c2 = (1.0 - ca) / a2;
+    c3 = (a - sa) / (a2 * a);
+  }
+  E = Eigen::Matrix3d::Identity() + c1 * W + c2 * W2;
+  Jr = Eigen::Matrix3d::Identity() - c2 * W + c3 * W2;
+}
+
 /// The body's motion through one sweep: the poses at its start and at its end, interpolated at
 /// constant rate in between (the header's T(s)).
 class SweepMotion {
@@ -76,15 +97,28 @@ class SweepMotion {
   /// p_body measured at s, against a plane of world normal n̂ (fixed).
   Eigen::Matrix<double, 1, 12> residualJacobian(const Eigen::Vector3d& n_world, const Eigen::Vector3d& p_body,
                                                 double s) const {
-    Eigen::Matrix3d A_b, A_e;
-    rotationJacobians(s, A_b, A_e);
-    const Eigen::Matrix3d R_s = Tb_.linear() * vmpp::so3Exp<double>(s * phi_);
-    // ∂h/∂δθ at s (body perturbation): −n̂ᵀ R(s) [p]×, as the residual API's J_pose.
-    const Eigen::RowVector3d J_rot = -n_world.transpose() * R_s * vmpp::skew<double>(p_body);
+    Eigen::Matrix3d E, Jr_s;
+    so3ExpAndRightJacobian(s * phi_, E, Jr_s);
+    return residualJacobian(n_world, p_body, s, E, Jr_s);
+  }
+
+  /// The same with E = Exp(s·φ) and Jr_s = J_r(s·φ) given (so3ExpAndRightJacobian), as the alignment
+  /// computes them once per point and iteration when it places the point.
+  Eigen::Matrix<double, 1, 12> residualJacobian(const Eigen::Vector3d& n_world, const Eigen::Vector3d& p_body, double s,
+                                                const Eigen::Matrix3d& E, const Eigen::Matrix3d& Jr_s) const {
+    // ∂h/∂δθ at s (body perturbation): −n̂ᵀ R(s) [p]×, as the residual API's J_pose; then the chain
+    // through rotationJacobians' A_b = Eᵀ − s·J_r(sφ)·J_l⁻¹(φ) (Exp(−sφ) = Exp(sφ)ᵀ) and
+    // A_e = s·J_r(sφ)·J_r⁻¹(φ).
+    const Eigen::RowVector3d J_rot = -(n_world.transpose() * Tb_.linear() * E) * vmpp::skew<double>(p_body);
+    const Eigen::RowVector3d J_rot_Jr = s * (J_rot * Jr_s);
     Eigen::Matrix<double, 1, 12> J;
-    J << J_rot * A_b, (1.0 - s) * n_world.transpose(), J_rot * A_e, s * n_world.transpose();
+    J << J_rot * E.transpose() - J_rot_Jr * Jl_inv_, (1.0 - s) * n_world.transpose(), J_rot_Jr * Jr_inv_,
+        s * n_world.transpose();
     return J;
   }
+
+  /// Rotation vector φ = Log(R_bᵀ R_e) of the sweep.
+  const Eigen::Vector3d& phi() const { return phi_; }
 
   /// The same motion with a 12-vector step applied to both ends.
   SweepMotion updated(const Eigen::Matrix<double, 12, 1>& delta) const {
@@ -174,10 +208,22 @@ inline SweepAlignResult alignSweepToMap(const vmpp::PointToPlaneMatcher<double>&
   const Mat6 info_begin = prior_ldlt.solve(Mat6::Identity());
 
   SweepMotion m = start;
+  // Each point's Exp(sφ) and J_r(sφ), computed once per iteration where the point is placed and
+  // used again by its residual's Jacobian.
+  struct AtTime {
+    Eigen::Matrix3d E, Jr;
+  };
+  std::vector<AtTime> at_time(sweep.size());
   const auto placeInEnd = [&](const SweepMotion& mo) {
     scan_end.resize(sweep.size());
-    const Eigen::Isometry3d T_end_world = mo.end().inverse();
-    for (std::size_t j = 0; j < sweep.size(); ++j) scan_end[j] = T_end_world * (mo.at(sweep[j].s) * sweep[j].p_body);
+    const Eigen::Matrix3d R_b = mo.begin().linear(), R_eT = mo.end().linear().transpose();
+    const Eigen::Vector3d t_b = mo.begin().translation(), t_e = mo.end().translation();
+    for (std::size_t j = 0; j < sweep.size(); ++j) {
+      const double sj = sweep[j].s;
+      so3ExpAndRightJacobian(sj * mo.phi(), at_time[j].E, at_time[j].Jr);
+      const Eigen::Vector3d p_world = R_b * (at_time[j].E * sweep[j].p_body) + (1.0 - sj) * t_b + sj * t_e;
+      scan_end[j] = R_eT * (p_world - t_e);
+    }
   };
   SweepAlignResult res;
   res.end.T_world_body = m.end();
@@ -201,10 +247,18 @@ inline SweepAlignResult alignSweepToMap(const vmpp::PointToPlaneMatcher<double>&
       const double spread2 = r.variance + (r.J_pose * cov_gate * r.J_pose.transpose())(0, 0);
       const double z = std::abs(r.h) / std::sqrt(spread2);
       const double w = (z <= a.huber_k ? 1.0 : a.huber_k / z) / r.variance;
-      const Eigen::Matrix<double, 1, 12> J = m.residualJacobian(r.normal_world, sp.p_body, sp.s);
-      H.noalias() += w * J.transpose() * J;
+      const AtTime& at = at_time[r.point_index];
+      const Eigen::Matrix<double, 1, 12> J = m.residualJacobian(r.normal_world, sp.p_body, sp.s, at.E, at.Jr);
+      // Lower half of H += w·JᵀJ (78 of its 144 products; Eigen's rankUpdate for this fixed size
+      // goes through its general product path).
+      for (int i = 0; i < 12; ++i) {
+        const double wJi = w * J(i);
+        for (int k = 0; k <= i; ++k) H(i, k) += wJi * J(k);
+      }
       g.noalias() += w * J.transpose() * r.h;
     }
+    const Mat12 H_full = H.selfadjointView<Eigen::Lower>();  // the updates filled the lower half
+    H = H_full;
     // Continuity: r_c = [Log(R_priorᵀ R_b); t_b − t_prior], ∂r_c/∂δθ_b = J_r⁻¹(Log(…)), ∂r_c/∂δt_b = I.
     Eigen::Matrix<double, 6, 1> r_c;
     r_c.head<3>() = so3Log(T_world_begin_prior.linear().transpose() * m.begin().linear());

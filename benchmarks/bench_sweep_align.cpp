@@ -1,0 +1,106 @@
+// Cost of the continuous-time sweep alignment (examples/odometry/sweep_aligner.hpp) against the rigid
+// Gauss–Newton alignment (gauss_newton_aligner.hpp) of the same sweep, on the same map, in one
+// process. The sweep is the simulated corridor's sweep 129 (spinning LiDAR, seed 1: the second sweep
+// of the first corner), de-skewed by the last motion and down-sampled as vmpp_lo does it; the map
+// holds every 2nd sweep before it at its true pose. Both alignments run a fixed number of iterations
+// (convergence thresholds 0), so the ratio is the cost per iteration: re-matching, the residuals'
+// Jacobians (1×6 for the rigid case, 1×12 with the rotation at each point's time for the sweep) and
+// the normal equations.
+#include <cstddef>
+#include <memory>
+#include <vector>
+
+#include <benchmark/benchmark.h>
+
+#include <Eigen/Geometry>
+
+#include <vmpp/vmpp.hpp>
+
+#include "odometry/deskew.hpp"
+#include "odometry/gauss_newton_aligner.hpp"
+#include "odometry/sweep_aligner.hpp"
+#include "odometry/voxel_grid.hpp"
+#include "sim/simulator.hpp"
+
+namespace {
+
+struct Fixture {
+  std::unique_ptr<vmpp::VoxelMapd> map;
+  std::unique_ptr<vmpp::PointToPlaneMatcher<double>> matcher;
+  vmpp::PointNoiseModeld noise;
+  vmpp_examples::PreparedSweep sweep;
+  Eigen::Isometry3d T_begin = Eigen::Isometry3d::Identity(), T_start_end = Eigen::Isometry3d::Identity();
+  Eigen::Matrix<double, 6, 6> cov_begin = Eigen::Matrix<double, 6, 6>::Zero();
+  vmpp_examples::AlignSettings settings;
+};
+
+const Fixture& fixture() {
+  static const Fixture f = [] {
+    Fixture x;
+    vmpp_sim::SimSettings ss;
+    ss.scene = "corridor";
+    ss.seed = 1;
+    vmpp_sim::Simulator sim(ss);
+    const auto truth = [&](double t) { return Eigen::Isometry3d(sim.trajectory().pose(t) * ss.T_body_lidar); };
+    x.map = std::make_unique<vmpp::VoxelMapd>();
+    const Eigen::Matrix<double, 6, 6> zero = Eigen::Matrix<double, 6, 6>::Zero();
+    const std::size_t corner = 129;
+    for (std::size_t k = 0; k < corner; k += 2) {
+      const vmpp_sim::SimulatedScan s = sim.scan(k);
+      const Eigen::Isometry3d T_end = truth(s.t_end);
+      x.map->insert(vmpp_examples::voxelGridDownsample(
+                        vmpp_examples::deskew(s.points_lidar, s.dt_s, s.t_start, truth, T_end), 0.1, 0.5, 80.0),
+                    T_end, x.noise, zero);
+    }
+    x.matcher = std::make_unique<vmpp::PointToPlaneMatcher<double>>(*x.map);
+    const vmpp_sim::SimulatedScan s = sim.scan(corner);
+    const double period = s.t_end - s.t_start;
+    const Eigen::Isometry3d last_motion = truth(s.t_start - period).inverse() * truth(s.t_start);
+    x.sweep = vmpp_examples::prepareSweep(s.points_lidar, s.dt_s, period, last_motion, 0.3, 0.5, 80.0);
+    x.T_begin = truth(s.t_start);
+    // Both start from the true end pose moved by 3 cm and 0.5°, as after a rough prediction.
+    x.T_start_end = truth(s.t_end) * Eigen::Translation3d(0.02, -0.02, 0.01) *
+                    Eigen::AngleAxisd(0.5 * 3.14159265358979 / 180, Eigen::Vector3d(0.3, 0.2, 0.93).normalized());
+    x.cov_begin.diagonal() << 9e-8, 9e-8, 9e-8, 1e-6, 1e-6, 1e-6;
+    x.settings.max_iterations = 5;
+    x.settings.converged_rotation_rad = 0;
+    x.settings.converged_translation_m = 0;
+    return x;
+  }();
+  return f;
+}
+
+void BM_RigidAlign(benchmark::State& state) {
+  const Fixture& f = fixture();
+  std::vector<vmpp::PointToPlaneResidual<double>> residuals;
+  vmpp_examples::AlignResult r;
+  for (auto _ : state) {
+    r = vmpp_examples::alignToMap(*f.matcher, f.sweep.scan, f.noise, f.T_start_end, f.settings, residuals);
+    benchmark::DoNotOptimize(r.T_world_body);
+  }
+  state.counters["points"] = double(f.sweep.scan.size());
+  state.counters["residuals"] = double(r.residuals);
+  state.counters["iterations"] = r.iterations;
+}
+BENCHMARK(BM_RigidAlign)->Unit(benchmark::kMillisecond);
+
+void BM_SweepAlign(benchmark::State& state) {
+  const Fixture& f = fixture();
+  std::vector<vmpp::PointToPlaneResidual<double>> residuals;
+  std::vector<Eigen::Vector3d> scan_end;
+  vmpp_examples::SweepAlignResult r;
+  const vmpp_examples::SweepMotion start(f.T_begin, f.T_start_end);
+  for (auto _ : state) {
+    r = vmpp_examples::alignSweepToMap(*f.matcher, f.sweep.sweep, f.noise, start, f.T_begin, f.cov_begin, f.settings,
+                                       residuals, scan_end);
+    benchmark::DoNotOptimize(r.end.T_world_body);
+  }
+  state.counters["points"] = double(f.sweep.sweep.size());
+  state.counters["residuals"] = double(r.end.residuals);
+  state.counters["iterations"] = r.end.iterations;
+}
+BENCHMARK(BM_SweepAlign)->Unit(benchmark::kMillisecond);
+
+}  // namespace
+
+BENCHMARK_MAIN();
