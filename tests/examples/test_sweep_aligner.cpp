@@ -33,6 +33,22 @@ double angleDeg(const Eigen::Matrix3d& R) { return Eigen::AngleAxisd(R).angle() 
 
 }  // namespace sweep_test
 
+TEST_CASE("so3ExpAndRightJacobian equals vmpp::so3Exp and vmpp::so3RightJacobian", "[sweep_aligner]") {
+  // Angles from 0 (the series branch) through 1e-7, 1e-6 (the branch boundary) and 1e-3 to 3 rad.
+  std::mt19937 rng(11);
+  std::uniform_real_distribution<double> u(-1.0, 1.0);
+  for (const double angle : {0.0, 1e-7, 9.99e-7, 1.01e-6, 1e-3, 0.1, 1.0, 3.0}) {
+    for (int trial = 0; trial < 5; ++trial) {
+      const Eigen::Vector3d w = angle * Eigen::Vector3d(u(rng), u(rng), u(rng)).normalized();
+      Eigen::Matrix3d E, Jr;
+      vmpp_examples::so3ExpAndRightJacobian(w, E, Jr);
+      INFO("angle " << angle);
+      CHECK((E - vmpp::so3Exp<double>(w)).cwiseAbs().maxCoeff() < 1e-14);
+      CHECK((Jr - vmpp::so3RightJacobian<double>(w)).cwiseAbs().maxCoeff() < 1e-14);
+    }
+  }
+}
+
 
 TEST_CASE("SweepMotion: the ends, and rotation Jacobians against central differences", "[sweep_aligner]") {
   std::mt19937 rng(7);
