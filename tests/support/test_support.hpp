@@ -25,13 +25,18 @@ inline Eigen::Matrix3d randomRotation(std::mt19937_64& rng) {
 }
 
 /// Random symmetric positive-definite matrix with eigenvalues in [lo, hi], random orientation.
+/// The orientation is the Gram–Schmidt orthonormalisation of a Gaussian matrix: the Q of its QR
+/// decomposition up to column signs, which Q·diag·Qᵀ does not see (and, unlike a call into
+/// Eigen::HouseholderQR, costs the compiler nothing: that was 5 s of GCC 12 per size N).
 template <int N>
 Eigen::Matrix<double, N, N> randomSpd(std::mt19937_64& rng, double lo, double hi) {
-  Eigen::Matrix<double, N, N> G;
+  Eigen::Matrix<double, N, N> Q;
   for (int i = 0; i < N; ++i)
-    for (int j = 0; j < N; ++j) G(i, j) = gauss(rng);
-  Eigen::HouseholderQR<Eigen::Matrix<double, N, N>> qr(G);
-  const Eigen::Matrix<double, N, N> Q = qr.householderQ();
+    for (int j = 0; j < N; ++j) Q(i, j) = gauss(rng);
+  for (int j = 0; j < N; ++j) {
+    for (int k = 0; k < j; ++k) Q.col(j) -= Q.col(k).dot(Q.col(j)) * Q.col(k);
+    Q.col(j).normalize();
+  }
   Eigen::Matrix<double, N, 1> ev;
   for (int i = 0; i < N; ++i) ev(i) = uniform(rng, lo, hi);
   return Q * ev.asDiagonal() * Q.transpose();
