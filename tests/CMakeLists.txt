@@ -2,22 +2,27 @@ find_package(Catch2 2 REQUIRED)
 find_package(Threads REQUIRED)
 include(Catch)
 
+# Catch2's implementation is compiled once and shared by the two runners: test_main.cpp (the unit
+# and example tests) and realdata/realdata_main.cpp (the tests on real recorded data, which skip
+# when their dataset folder is absent).
+add_library(vmpp_catch_impl OBJECT catch_impl.cpp)
+target_include_directories(vmpp_catch_impl PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
+target_link_libraries(vmpp_catch_impl PUBLIC Catch2::Catch2)
 add_library(vmpp_test_main OBJECT test_main.cpp)
-target_link_libraries(vmpp_test_main PUBLIC Catch2::Catch2)
-# The runner of the real-data tests (skips when the dataset folder is absent), shared by two tests.
+target_include_directories(vmpp_test_main PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
 add_library(vmpp_realdata_main OBJECT realdata/realdata_main.cpp)
-target_link_libraries(vmpp_realdata_main PUBLIC Catch2::Catch2)
-# The two runners only compile Catch2's own implementation, whose speed does not matter to the tests:
-# unoptimised it builds in 10 s instead of 24 s (GCC 12), and CI is bound by total compile time.
+target_include_directories(vmpp_realdata_main PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
+# Catch2's implementation is not what the tests measure: unoptimised it builds in 10 s instead of
+# 24 s (GCC 12), and CI is bound by total compile time.
 if(CMAKE_CXX_COMPILER_ID MATCHES "GNU|Clang")
-  set_source_files_properties(test_main.cpp realdata/realdata_main.cpp PROPERTIES COMPILE_OPTIONS -O0)
+  set_source_files_properties(catch_impl.cpp PROPERTIES COMPILE_OPTIONS -O0)
 endif()
 
 # Real recorded data lives beside the project (../shared/data); tests that need it skip without it.
 set(VMPP_SHARED_DATA_DIR "${PROJECT_SOURCE_DIR}/../shared/data" CACHE PATH "Folder of the real datasets")
 
 function(vmpp_add_test name)
-  add_executable(${name} ${ARGN} $<TARGET_OBJECTS:vmpp_test_main>)
+  add_executable(${name} ${ARGN} $<TARGET_OBJECTS:vmpp_test_main> $<TARGET_OBJECTS:vmpp_catch_impl>)
   target_include_directories(${name} PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
   target_link_libraries(${name} PRIVATE vmpp::vmpp Catch2::Catch2 Threads::Threads vmpp_project_warnings)
   target_compile_definitions(${name} PRIVATE VMPP_SHARED_DATA_DIR="${VMPP_SHARED_DATA_DIR}")
@@ -128,7 +133,7 @@ add_test(NAME vmpp_lio_bad_option COMMAND ${CMAKE_COMMAND} "-DCMD=$<TARGET_FILE:
                                           "-DEXPECT=--scene: moon not in" -P ${CMAKE_CURRENT_SOURCE_DIR}/cmake/expect_failure.cmake)
 
 # Tests on real recorded data: one ctest per dataset, skipped (exit 77) when the folder is absent.
-add_executable(vmpp_test_realdata $<TARGET_OBJECTS:vmpp_realdata_main> realdata/test_registration_pair.cpp
+add_executable(vmpp_test_realdata $<TARGET_OBJECTS:vmpp_realdata_main> $<TARGET_OBJECTS:vmpp_catch_impl> realdata/test_registration_pair.cpp
                realdata/test_imu_trajectory.cpp realdata/test_deskew_newer06.cpp realdata/test_kitti07_keyframes.cpp
                realdata/test_ouster_os1_128.cpp)
 target_include_directories(vmpp_test_realdata PRIVATE ${CMAKE_CURRENT_SOURCE_DIR} ${PROJECT_SOURCE_DIR}/examples)
@@ -138,7 +143,7 @@ endif()
 target_link_libraries(vmpp_test_realdata PRIVATE vmpp::vmpp Catch2::Catch2 Threads::Threads vmpp_project_warnings)
 add_test(NAME realdata_registration_pair
          COMMAND vmpp_test_realdata ${VMPP_SHARED_DATA_DIR}/registration_pair "[registration]")
-add_executable(vmpp_test_realdata_lo $<TARGET_OBJECTS:vmpp_realdata_main> realdata/test_vmpp_lo_balm.cpp)
+add_executable(vmpp_test_realdata_lo $<TARGET_OBJECTS:vmpp_realdata_main> $<TARGET_OBJECTS:vmpp_catch_impl> realdata/test_vmpp_lo_balm.cpp)
 target_link_libraries(vmpp_test_realdata_lo PRIVATE Catch2::Catch2 vmpp_project_warnings)
 target_compile_definitions(vmpp_test_realdata_lo PRIVATE VMPP_LO_EXE="$<TARGET_FILE:vmpp_lo>")
 add_dependencies(vmpp_test_realdata_lo vmpp_lo)
@@ -151,7 +156,7 @@ add_test(NAME realdata_ouster_os1_128 COMMAND vmpp_test_realdata ${VMPP_SHARED_D
 set_tests_properties(realdata_imu_trajectory realdata_deskew_newer06 realdata_kitti07_keyframes realdata_ouster_os1_128
                      PROPERTIES SKIP_RETURN_CODE 77)
 # vmpp_lio on every simulated scene: one ctest per case so that -j2 spreads them.
-add_executable(vmpp_test_lio_scenes sim/test_lio_scenes.cpp $<TARGET_OBJECTS:vmpp_test_main>)
+add_executable(vmpp_test_lio_scenes sim/test_lio_scenes.cpp $<TARGET_OBJECTS:vmpp_test_main> $<TARGET_OBJECTS:vmpp_catch_impl>)
 target_link_libraries(vmpp_test_lio_scenes PRIVATE Catch2::Catch2 vmpp_project_warnings)
 target_compile_definitions(vmpp_test_lio_scenes PRIVATE VMPP_LIO_EXE="$<TARGET_FILE:vmpp_lio>")
 add_dependencies(vmpp_test_lio_scenes vmpp_lio)

@@ -1,7 +1,6 @@
 // Runner of the tests on real recorded data (../shared/data). When a dataset folder is missing the
 // runner prints what it looked for and exits 77, which ctest reports as skipped.
-#define CATCH_CONFIG_RUNNER
-#include <catch2/catch.hpp>
+#include "catch_runner.hpp"  // Catch2, compiled in ../catch_impl.cpp
 
 #include <cstdio>
 #include <string>
@@ -20,5 +19,5 @@ int main(int argc, char** argv) {
   }
   setenv("VMPP_DATASET_DIR", argv[1], 1);
   argv[1] = argv[0];
-  return Catch::Session().run(argc - 1, argv + 1);
+  return vmpp_test::runCatch(argc - 1, argv + 1);
 }
