@@ -4,5 +4,7 @@ if(NOT CMAKE_CXX_COMPILER_ID STREQUAL "Clang")
 endif()
 add_executable(vmpp_fuzz_voxel_map fuzz_voxel_map.cpp)
 target_link_libraries(vmpp_fuzz_voxel_map PRIVATE vmpp::vmpp)
-target_compile_options(vmpp_fuzz_voxel_map PRIVATE -O1 -g -fsanitize=fuzzer,address,undefined -fno-sanitize-recover=all)
+# Line tables are all a crash report needs (file:line in every frame); full -g debug info of the
+# Eigen templates took clang-14 40 instead of 28 s to compile this file.
+target_compile_options(vmpp_fuzz_voxel_map PRIVATE -O1 -gline-tables-only -fsanitize=fuzzer,address,undefined -fno-sanitize-recover=all)
 target_link_options(vmpp_fuzz_voxel_map PRIVATE -fsanitize=fuzzer,address,undefined)
