@@ -84,7 +84,27 @@ void BM_RigidAlign(benchmark::State& state) {
 }
 BENCHMARK(BM_RigidAlign)->Unit(benchmark::kMillisecond);
 
+// As the odometry calls it: the residual and per-point buffers kept from call to call.
 void BM_SweepAlign(benchmark::State& state) {
+  const Fixture& f = fixture();
+  std::vector<vmpp::PointToPlaneResidual<double>> residuals;
+  std::vector<vmpp_examples::SweepPointRotation> rotations;
+  std::vector<Eigen::Vector3d> scan_end;
+  vmpp_examples::SweepAlignResult r;
+  const vmpp_examples::SweepMotion start(f.T_begin, f.T_start_end);
+  for (auto _ : state) {
+    r = vmpp_examples::alignSweepToMap(*f.matcher, f.sweep.sweep, f.noise, start, f.T_begin, f.cov_begin, f.settings,
+                                       residuals, rotations, scan_end);
+    benchmark::DoNotOptimize(r.end.T_world_body);
+  }
+  state.counters["points"] = double(f.sweep.sweep.size());
+  state.counters["residuals"] = double(r.end.residuals);
+  state.counters["iterations"] = r.end.iterations;
+}
+BENCHMARK(BM_SweepAlign)->Unit(benchmark::kMillisecond);
+
+// The overload without the per-point buffer, which allocates it (144 bytes a point) on every call.
+void BM_SweepAlignOwnBuffer(benchmark::State& state) {
   const Fixture& f = fixture();
   std::vector<vmpp::PointToPlaneResidual<double>> residuals;
   std::vector<Eigen::Vector3d> scan_end;
@@ -96,10 +116,8 @@ void BM_SweepAlign(benchmark::State& state) {
     benchmark::DoNotOptimize(r.end.T_world_body);
   }
   state.counters["points"] = double(f.sweep.sweep.size());
-  state.counters["residuals"] = double(r.end.residuals);
-  state.counters["iterations"] = r.end.iterations;
 }
-BENCHMARK(BM_SweepAlign)->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_SweepAlignOwnBuffer)->Unit(benchmark::kMillisecond);
 
 }  // namespace
 

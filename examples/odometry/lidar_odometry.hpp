@@ -160,7 +160,7 @@ class LidarOdometry {
     cov_begin.bottomRightCorner<3, 3>().diagonal().array() +=
         s_.continuity_translation_sigma_m * s_.continuity_translation_sigma_m;
     const SweepAlignResult res = alignSweepToMap(*fine_matcher_, sweep, noise_, SweepMotion(poses_.back(), rigid.T_world_body),
-                                                 poses_.back(), cov_begin, fineSettings(1.0), residuals_, scan_end);
+                                                 poses_.back(), cov_begin, fineSettings(1.0), residuals_, rotations_, scan_end);
     ScanResult out = rigid;
     out.T_world_body = res.end.T_world_body;
     out.covariance = res.end.covariance;
@@ -303,6 +303,7 @@ class LidarOdometry {
   std::vector<double> fractions_;
   std::vector<Eigen::Vector3d> sparse_;
   std::vector<vmpp::PointToPlaneResidual<double>> residuals_;  ///< match buffer, reused by every alignment
+  std::vector<SweepPointRotation> rotations_;  ///< alignSweepToMap's per-point buffer, reused likewise
 };
 
 }  // namespace vmpp_examples

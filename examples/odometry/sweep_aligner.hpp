@@ -179,6 +179,12 @@ PreparedSweep prepareSweep(const std::vector<PointT>& points_body, const std::ve
   return out;
 }
 
+/// A sweep point's rotation terms at the current motion estimate, Exp(sφ) and J_r(sφ): the
+/// working buffer of alignSweepToMap (one per point, 144 bytes).
+struct SweepPointRotation {
+  Eigen::Matrix3d E, Jr;
+};
+
 struct SweepAlignResult {
   /// The end pose, its covariance (the end's block of the 12×12 H⁻¹, [δθ_e δt_e]), iterations,
   /// residuals, convergence, and the end block's relative minimum information.
@@ -192,12 +198,15 @@ struct SweepAlignResult {
 /// The gate and the Huber kernel are alignToMap's, on the end pose (AlignSettings' prior sigmas
 /// for it, halving every iteration). `scan_end` receives the points in the end frame for the final
 /// motion, T_end⁻¹·T(s)·p: the de-skewed sweep to insert at the end pose. `residuals` is the
-/// matcher's buffer (pass the same one every call).
+/// matcher's buffer and `rotations` holds each point's rotation terms: pass the same two (members
+/// of the odometry) on every call and, once they have grown to a sweep's size, the alignment
+/// allocates nothing.
 inline SweepAlignResult alignSweepToMap(const vmpp::PointToPlaneMatcher<double>& matcher,
                                         const std::vector<SweepPoint>& sweep, const vmpp::PointNoiseModeld& noise,
                                         const SweepMotion& start, const Eigen::Isometry3d& T_world_begin_prior,
                                         const Eigen::Matrix<double, 6, 6>& cov_begin_prior, const AlignSettings& a,
                                         std::vector<vmpp::PointToPlaneResidual<double>>& residuals,
+                                        std::vector<SweepPointRotation>& rotations,
                                         std::vector<Eigen::Vector3d>& scan_end) {
   using Mat6 = Eigen::Matrix<double, 6, 6>;
   using Mat12 = Eigen::Matrix<double, 12, 12>;
@@ -210,10 +219,8 @@ inline SweepAlignResult alignSweepToMap(const vmpp::PointToPlaneMatcher<double>&
   SweepMotion m = start;
   // Each point's Exp(sφ) and J_r(sφ), computed once per iteration where the point is placed and
   // used again by its residual's Jacobian.
-  struct AtTime {
-    Eigen::Matrix3d E, Jr;
-  };
-  std::vector<AtTime> at_time(sweep.size());
+  std::vector<SweepPointRotation>& at_time = rotations;
+  at_time.resize(sweep.size());
   const auto placeInEnd = [&](const SweepMotion& mo) {
     scan_end.resize(sweep.size());
     const Eigen::Matrix3d R_b = mo.begin().linear(), R_eT = mo.end().linear().transpose();
@@ -247,7 +254,7 @@ inline SweepAlignResult alignSweepToMap(const vmpp::PointToPlaneMatcher<double>&
       const double spread2 = r.variance + (r.J_pose * cov_gate * r.J_pose.transpose())(0, 0);
       const double z = std::abs(r.h) / std::sqrt(spread2);
       const double w = (z <= a.huber_k ? 1.0 : a.huber_k / z) / r.variance;
-      const AtTime& at = at_time[r.point_index];
+      const SweepPointRotation& at = at_time[r.point_index];
       const Eigen::Matrix<double, 1, 12> J = m.residualJacobian(r.normal_world, sp.p_body, sp.s, at.E, at.Jr);
       // Lower half of H += w·JᵀJ (78 of its 144 products; Eigen's rankUpdate for this fixed size
       // goes through its general product path).
@@ -301,6 +308,18 @@ inline SweepAlignResult alignSweepToMap(const vmpp::PointToPlaneMatcher<double>&
   }
   placeInEnd(m);
   return res;
+}
+
+/// The same with a working buffer of its own (allocated on every call).
+inline SweepAlignResult alignSweepToMap(const vmpp::PointToPlaneMatcher<double>& matcher,
+                                        const std::vector<SweepPoint>& sweep, const vmpp::PointNoiseModeld& noise,
+                                        const SweepMotion& start, const Eigen::Isometry3d& T_world_begin_prior,
+                                        const Eigen::Matrix<double, 6, 6>& cov_begin_prior, const AlignSettings& a,
+                                        std::vector<vmpp::PointToPlaneResidual<double>>& residuals,
+                                        std::vector<Eigen::Vector3d>& scan_end) {
+  std::vector<SweepPointRotation> rotations;
+  return alignSweepToMap(matcher, sweep, noise, start, T_world_begin_prior, cov_begin_prior, a, residuals, rotations,
+                         scan_end);
 }
 
 }  // namespace vmpp_examples

@@ -170,6 +170,25 @@ TEST_CASE("alignSweepToMap: a corner sweep de-skewed by the wrong turn rate", "[
   const vmpp_examples::SweepMotion solved(ct.T_world_begin, ct.end.T_world_body);
   for (std::size_t j = 0; j < sweep.size(); j += 97)
     CHECK((ct.end.T_world_body * scan_end[j] - solved.at(sweep[j].s) * sweep[j].p_body).norm() < 1e-9);
+
+  // A caller's buffers, left by a longer call with other contents, give the same result bit for bit.
+  std::vector<vmpp_examples::SweepPointRotation> rotations(2 * sweep.size() + 7);
+  for (auto& rot : rotations) {
+    rot.E.setConstant(std::numeric_limits<double>::quiet_NaN());
+    rot.Jr = rot.E;
+  }
+  std::vector<Eigen::Vector3d> scan_end_reused(3 * sweep.size(), Eigen::Vector3d::Constant(1e9));
+  const vmpp_examples::SweepAlignResult reused = vmpp_examples::alignSweepToMap(
+      matcher, sweep, noise, vmpp_examples::SweepMotion(T_begin, rigid.T_world_body), T_begin, cov_begin, a, residuals,
+      rotations, scan_end_reused);
+  CHECK(reused.end.T_world_body.matrix() == ct.end.T_world_body.matrix());
+  CHECK(reused.T_world_begin.matrix() == ct.T_world_begin.matrix());
+  CHECK(reused.end.covariance == ct.end.covariance);
+  CHECK(reused.end.iterations == ct.end.iterations);
+  CHECK(reused.end.residuals == ct.end.residuals);
+  REQUIRE(scan_end_reused.size() == sweep.size());
+  CHECK(scan_end_reused == scan_end);
+  CHECK(rotations.size() == sweep.size());
 }
 
 TEST_CASE("LidarOdometry::alignSweep: pass-through cases, settings, and a sweep solved on a street map", "[sweep_aligner][sim]") {
