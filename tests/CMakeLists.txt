@@ -100,6 +100,14 @@ set_tests_properties(vmpp_lo_sim_forest_rosette_static_start PROPERTIES PASS_REG
 add_test(NAME vmpp_lo_static_start_needs_times COMMAND ${CMAKE_COMMAND} "-DCMD=$<TARGET_FILE:vmpp_lo>;--kitti;${_bad}/truncated;--static-start;1"
                                           "-DEXPECT=--static-start needs scan times" -P ${CMAKE_CURRENT_SOURCE_DIR}/cmake/expect_failure.cmake)
 set_tests_properties(vmpp_lo_static_start_needs_times PROPERTIES FIXTURES_REQUIRED bad_kitti)
+# --plot needs reference poses (checked before the run); on the simulator it writes the PNG and the
+# two trajectories beside it.
+add_test(NAME vmpp_lo_plot_needs_poses COMMAND ${CMAKE_COMMAND} "-DCMD=$<TARGET_FILE:vmpp_lo>;--kitti;${_bad}/no_poses;--plot;${_bad}/x.png"
+                                          "-DEXPECT=--plot needs reference poses: give --poses, or put poses.txt in" -P ${CMAKE_CURRENT_SOURCE_DIR}/cmake/expect_failure.cmake)
+set_tests_properties(vmpp_lo_plot_needs_poses PROPERTIES FIXTURES_REQUIRED bad_kitti)
+set(_plot "${CMAKE_CURRENT_BINARY_DIR}/vmpp_lo_plot")
+add_test(NAME vmpp_lo_plot COMMAND ${CMAKE_COMMAND} -DCMD=$<TARGET_FILE:vmpp_lo> -DDIR=${_plot}
+                                   -P ${CMAKE_CURRENT_SOURCE_DIR}/cmake/check_lo_plot.cmake)
 add_test(NAME vmpp_lo_needs_input COMMAND ${CMAKE_COMMAND} "-DCMD=$<TARGET_FILE:vmpp_lo>"
                                           "-DEXPECT=give --kitti DIR or --scene NAME" -P ${CMAKE_CURRENT_SOURCE_DIR}/cmake/expect_failure.cmake)
 add_test(NAME vmpp_lo_kitti_or_scene COMMAND ${CMAKE_COMMAND} "-DCMD=$<TARGET_FILE:vmpp_lo>;--kitti;x;--scene;street"

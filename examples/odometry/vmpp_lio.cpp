@@ -7,7 +7,7 @@
 // Prints a progress line while it runs and, as its last line, a one-line JSON summary (ATE, end
 // drift, time per scan, peak RSS, fathers). Writes the trajectory (TUM), the ground truth, the map's
 // converged voxels, and — with --plot, on by default without arguments — a PNG made by
-// plot_lio.py (python3-matplotlib).
+// plot_odometry.py (python3-matplotlib).
 #include <sys/resource.h>
 
 #include <algorithm>
@@ -163,7 +163,7 @@ int main(int argc, char** argv) {
       if (!sf) throw std::runtime_error(summary_path + ": cannot write the summary");
     }
     if (!plot_path.empty()) {
-      const std::string script = std::string(VMPP_EXAMPLES_DIR) + "/odometry/plot_lio.py";
+      const std::string script = std::string(VMPP_EXAMPLES_DIR) + "/odometry/plot_odometry.py";
       const std::string cmd = "/usr/bin/python3 " + script + " --trajectory " + out_path + " --ground-truth " + gt_path +
                               " --map " + map_csv + " --out " + plot_path;
       if (std::system(cmd.c_str()) != 0)

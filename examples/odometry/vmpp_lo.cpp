@@ -4,7 +4,7 @@
 // per-point times, so each sweep is de-skewed by its motion); prints a progress line while it runs
 // and, as its last line, a one-line JSON summary.
 //
-//   vmpp_lo --kitti DIR [--poses FILE] [--out TRAJ.tum] [--summary FILE.json] [settings…]
+//   vmpp_lo --kitti DIR [--poses FILE] [--out TRAJ.tum] [--summary FILE.json] [--plot FILE.png] [settings…]
 //   vmpp_lo --scene corridor|street|forest|dynamic [--lidar spinning|rosette] [--seed N] [settings…]
 #include <sys/resource.h>
 
@@ -12,6 +12,7 @@
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <cstdlib>
 #include <fstream>
 #include <iostream>
 #include <memory>
@@ -38,7 +39,7 @@ using vmpp_examples::percentile;
 
 int main(int argc, char** argv) {
   CLI::App app{"vmpp_lo: LiDAR-only odometry on the vmpp mergeable voxel map"};
-  std::string kitti_dir, poses_path, out_path, summary_path, fusion = "exact", scene, lidar = "spinning";
+  std::string kitti_dir, poses_path, out_path, reference_out_path, plot_path, summary_path, fusion = "exact", scene, lidar = "spinning";
   unsigned seed = 1;
   double duration_s = 0, static_start_s = 0;
   int deskew_passes = 2;
@@ -81,6 +82,12 @@ int main(int argc, char** argv) {
                  "the first pose, unaligned (needs scan times: --scene, or DIR/times.txt)")
       ->check(CLI::NonNegativeNumber);
   app.add_option("--out", out_path, "write the estimated trajectory (TUM format)");
+  app.add_option("--reference-out", reference_out_path,
+                 "write the reference poses at the scans (TUM format): --poses, DIR/poses.txt or the simulator's");
+  app.add_option("--plot", plot_path,
+                 "PNG: the trajectory against the reference from above and the error per scan (needs reference "
+                 "poses and /usr/bin/python3 with python3-matplotlib; writes --out and --reference-out beside it "
+                 "when they are not given)");
   app.add_option("--summary", summary_path, "also write the JSON summary to this file");
   app.add_option("--downsample", leaf_m, "voxel-grid leaf for each scan, m")->check(CLI::PositiveNumber);
   app.add_option("--first-scan-downsample", first_leaf_m,
@@ -131,6 +138,9 @@ int main(int argc, char** argv) {
     const std::size_t n = sim ? sim->scanCount() : seq.scan_files.size();
     if (static_start_s > 0 && !sim && seq.times.empty())
       throw std::invalid_argument("--static-start needs scan times: " + kitti_dir + "/times.txt not found");
+    if (!sim && seq.poses.empty() && (!plot_path.empty() || !reference_out_path.empty()))
+      throw std::invalid_argument(std::string(plot_path.empty() ? "--reference-out" : "--plot") +
+                                  " needs reference poses: give --poses, or put poses.txt in " + kitti_dir);
     if (single_resolution) lo.coarse_voxels_m.clear();
     vmpp_examples::LidarOdometry odom(lo);
     std::vector<Eigen::Isometry3d> est, ref = seq.poses;
@@ -247,10 +257,20 @@ int main(int argc, char** argv) {
     }
     std::fprintf(stderr, "\n");
 
-    if (!out_path.empty()) {
-      if (times.empty())
-        for (std::size_t i = 0; i < n; ++i) times.push_back(double(i));
-      vmpp_examples::writeTum(out_path, times, est);
+    if (!plot_path.empty()) {
+      if (ref.size() != n) throw std::runtime_error("--plot needs reference poses (--poses, DIR/poses.txt or --scene)");
+      const std::string stem = plot_path.size() > 4 && plot_path.compare(plot_path.size() - 4, 4, ".png") == 0
+                                   ? plot_path.substr(0, plot_path.size() - 4)
+                                   : plot_path;
+      if (out_path.empty()) out_path = stem + "_trajectory.tum";
+      if (reference_out_path.empty()) reference_out_path = stem + "_reference.tum";
+    }
+    if (times.empty())
+      for (std::size_t i = 0; i < n; ++i) times.push_back(double(i));
+    if (!out_path.empty()) vmpp_examples::writeTum(out_path, times, est);
+    if (!reference_out_path.empty()) {
+      if (ref.size() != n) throw std::runtime_error("--reference-out: no reference poses for the " + std::to_string(n) + " scans");
+      vmpp_examples::writeTum(reference_out_path, times, ref);
     }
     rusage ru{};
     getrusage(RUSAGE_SELF, &ru);
@@ -278,6 +298,19 @@ int main(int argc, char** argv) {
       std::ofstream sf(summary_path);
       sf << js.str() << '\n';
       if (!sf) throw std::runtime_error(summary_path + ": cannot write the summary");
+    }
+    if (!plot_path.empty()) {
+      const std::string cmd = "/usr/bin/python3 " + std::string(VMPP_EXAMPLES_DIR) +
+                              "/odometry/plot_odometry.py --label vmpp_lo --reference-label " +
+                              (sim ? "'ground truth'" : "reference") + " --trajectory '" + out_path +
+                              "' --ground-truth '" + reference_out_path + "' --out '" + plot_path + "'";
+      if (std::system(cmd.c_str()) != 0) {
+        std::fprintf(stderr, "vmpp_lo: the plot failed (needs /usr/bin/python3 with python3-matplotlib): %s\n", cmd.c_str());
+        std::cout << js.str() << std::endl;
+        return 3;
+      }
+      std::fprintf(stderr, "vmpp_lo: wrote %s (%s against %s)\n", plot_path.c_str(), out_path.c_str(),
+                   reference_out_path.c_str());
     }
     std::cout << js.str() << std::endl;
     return 0;

@@ -1,9 +1,11 @@
 # ctest helper: lay out small KITTI folders that are wrong in one way each.
 file(REMOVE_RECURSE "${DIR}")
-file(MAKE_DIRECTORY "${DIR}/truncated/velodyne" "${DIR}/mismatch/velodyne")
+file(MAKE_DIRECTORY "${DIR}/truncated/velodyne" "${DIR}/mismatch/velodyne" "${DIR}/no_poses/velodyne")
 string(REPEAT "0123456789abcdef" 64 scan)  # 64 points of 16 bytes
 file(WRITE "${DIR}/truncated/velodyne/000000.bin" "${scan}")
 file(WRITE "${DIR}/truncated/velodyne/000001.bin" "0123456789")  # 10 bytes: truncated
 file(WRITE "${DIR}/mismatch/velodyne/000000.bin" "${scan}")
 file(WRITE "${DIR}/mismatch/velodyne/000001.bin" "${scan}")
 file(WRITE "${DIR}/mismatch/poses.txt" "1 0 0 0 0 1 0 0 0 0 1 0\n")
+file(WRITE "${DIR}/no_poses/velodyne/000000.bin" "${scan}")  # good scans, no poses.txt
+file(WRITE "${DIR}/no_poses/velodyne/000001.bin" "${scan}")
