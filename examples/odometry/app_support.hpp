@@ -1,8 +1,11 @@
-// vmpp examples — small helpers shared by the odometry apps: stage timing and percentiles.
+// vmpp examples — small helpers shared by the odometry apps: stage timing, percentiles, and the
+// call of the plot script.
 #pragma once
 
 #include <algorithm>
 #include <chrono>
+#include <cstdlib>
+#include <string>
 #include <vector>
 
 namespace vmpp_examples {
@@ -18,6 +21,22 @@ inline double percentile(std::vector<double> v, double q) {
   if (v.empty()) return 0.0;
   std::sort(v.begin(), v.end());
   return v[std::min(v.size() - 1, static_cast<std::size_t>(q * double(v.size() - 1) + 0.5))];
+}
+
+/// `word` as one shell word: single-quoted, each ' inside written as '\''.
+inline std::string shellQuoted(const std::string& word) {
+  std::string q = "'";
+  for (const char c : word) q += c == '\'' ? std::string("'\\''") : std::string(1, c);
+  return q + "'";
+}
+
+/// Runs `script` with `args` under /usr/bin/python3 (Debian's, where python3-matplotlib is), each
+/// argument quoted, and returns the shell's exit status (0: the plot was written). `command`
+/// receives the command line, for the caller's message when it fails.
+inline int runPython(const std::string& script, const std::vector<std::string>& args, std::string& command) {
+  command = "/usr/bin/python3 " + shellQuoted(script);
+  for (const std::string& a : args) command += " " + shellQuoted(a);
+  return std::system(command.c_str());
 }
 
 }  // namespace vmpp_examples

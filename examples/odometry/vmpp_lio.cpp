@@ -163,10 +163,10 @@ int main(int argc, char** argv) {
       if (!sf) throw std::runtime_error(summary_path + ": cannot write the summary");
     }
     if (!plot_path.empty()) {
-      const std::string script = std::string(VMPP_EXAMPLES_DIR) + "/odometry/plot_odometry.py";
-      const std::string cmd = "/usr/bin/python3 " + script + " --trajectory " + out_path + " --ground-truth " + gt_path +
-                              " --map " + map_csv + " --out " + plot_path;
-      if (std::system(cmd.c_str()) != 0)
+      std::string cmd;
+      if (vmpp_examples::runPython(std::string(VMPP_EXAMPLES_DIR) + "/odometry/plot_odometry.py",
+                                   {"--trajectory", out_path, "--ground-truth", gt_path, "--map", map_csv, "--out", plot_path},
+                                   cmd) != 0)
         std::fprintf(stderr, "vmpp_lio: the plot failed (needs /usr/bin/python3 with python3-matplotlib): %s\n", cmd.c_str());
       else
         std::fprintf(stderr, "vmpp_lio: wrote %s, %s and %s\n", plot_path.c_str(), out_path.c_str(), map_csv.c_str());

@@ -300,11 +300,11 @@ int main(int argc, char** argv) {
       if (!sf) throw std::runtime_error(summary_path + ": cannot write the summary");
     }
     if (!plot_path.empty()) {
-      const std::string cmd = "/usr/bin/python3 " + std::string(VMPP_EXAMPLES_DIR) +
-                              "/odometry/plot_odometry.py --label vmpp_lo --reference-label " +
-                              (sim ? "'ground truth'" : "reference") + " --trajectory '" + out_path +
-                              "' --ground-truth '" + reference_out_path + "' --out '" + plot_path + "'";
-      if (std::system(cmd.c_str()) != 0) {
+      std::string cmd;
+      if (vmpp_examples::runPython(std::string(VMPP_EXAMPLES_DIR) + "/odometry/plot_odometry.py",
+                                   {"--label", "vmpp_lo", "--reference-label", sim ? "ground truth" : "reference",
+                                    "--trajectory", out_path, "--ground-truth", reference_out_path, "--out", plot_path},
+                                   cmd) != 0) {
         std::fprintf(stderr, "vmpp_lo: the plot failed (needs /usr/bin/python3 with python3-matplotlib): %s\n", cmd.c_str());
         std::cout << js.str() << std::endl;
         return 3;

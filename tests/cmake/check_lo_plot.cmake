@@ -1,26 +1,27 @@
 # ctest helper: vmpp_lo --plot on 3 s of the simulated forest writes the PNG and, beside it, the
-# estimated and reference trajectories (TUM, one line per scan).
+# estimated and reference trajectories (TUM, one line per scan). The file name holds a space and a
+# quote, which the call of the plot script must pass through the shell intact.
 file(REMOVE_RECURSE "${DIR}")
 file(MAKE_DIRECTORY "${DIR}")
-execute_process(COMMAND ${CMD} --scene forest --duration 3 --plot ${DIR}/forest.png RESULT_VARIABLE rc
+execute_process(COMMAND ${CMD} --scene forest --duration 3 "--plot=${DIR}/it's forest.png" RESULT_VARIABLE rc
                 OUTPUT_VARIABLE out ERROR_VARIABLE err)
 if(rc)
   message(FATAL_ERROR "vmpp_lo --plot exited ${rc}:\n${out}\n${err}")
 endif()
-foreach(_f forest.png forest_trajectory.tum forest_reference.tum)
+foreach(_f "it's forest.png" "it's forest_trajectory.tum" "it's forest_reference.tum")
   if(NOT EXISTS "${DIR}/${_f}")
     message(FATAL_ERROR "vmpp_lo --plot did not write ${DIR}/${_f}:\n${err}")
   endif()
 endforeach()
-file(READ "${DIR}/forest.png" _png LIMIT 8 HEX)
+file(READ "${DIR}/it's forest.png" _png LIMIT 8 HEX)
 if(NOT _png STREQUAL "89504e470d0a1a0a")
-  message(FATAL_ERROR "${DIR}/forest.png is not a PNG (starts ${_png})")
+  message(FATAL_ERROR "${DIR}/it's forest.png is not a PNG (starts ${_png})")
 endif()
-file(STRINGS "${DIR}/forest_trajectory.tum" _est)
-file(STRINGS "${DIR}/forest_reference.tum" _ref)
+file(STRINGS "${DIR}/it's forest_trajectory.tum" _est)
+file(STRINGS "${DIR}/it's forest_reference.tum" _ref)
 list(LENGTH _est _n_est)
 list(LENGTH _ref _n_ref)
 if(NOT _n_est EQUAL 30 OR NOT _n_ref EQUAL 30)
   message(FATAL_ERROR "expected 30 poses in each trajectory, got ${_n_est} and ${_n_ref}")
 endif()
-message(STATUS "wrote forest.png and two trajectories of ${_n_est} poses")
+message(STATUS "wrote the PNG and two trajectories of ${_n_est} poses")
