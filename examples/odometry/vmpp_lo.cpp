@@ -256,8 +256,7 @@ int main(int argc, char** argv) {
     }
     std::fprintf(stderr, "\n");
 
-    if (!plot_path.empty()) {
-      if (ref.size() != n) throw std::runtime_error("--plot needs reference poses (--poses, DIR/poses.txt or --scene)");
+    if (!plot_path.empty()) {  // reference poses are there: checked before the run
       const std::string stem = plot_path.size() > 4 && plot_path.compare(plot_path.size() - 4, 4, ".png") == 0
                                    ? plot_path.substr(0, plot_path.size() - 4)
                                    : plot_path;
@@ -267,10 +266,7 @@ int main(int argc, char** argv) {
     if (times.empty())
       for (std::size_t i = 0; i < n; ++i) times.push_back(double(i));
     if (!out_path.empty()) vmpp_examples::writeTum(out_path, times, est);
-    if (!reference_out_path.empty()) {
-      if (ref.size() != n) throw std::runtime_error("--reference-out: no reference poses for the " + std::to_string(n) + " scans");
-      vmpp_examples::writeTum(reference_out_path, times, ref);
-    }
+    if (!reference_out_path.empty()) vmpp_examples::writeTum(reference_out_path, times, ref);
     rusage ru{};
     getrusage(RUSAGE_SELF, &ru);
     const auto st = odom.map().stats();
