@@ -219,16 +219,15 @@ inline SweepAlignResult alignSweepToMap(const vmpp::PointToPlaneMatcher<double>&
   SweepMotion m = start;
   // Each point's Exp(sφ) and J_r(sφ), computed once per iteration where the point is placed and
   // used again by its residual's Jacobian.
-  std::vector<SweepPointRotation>& at_time = rotations;
-  at_time.resize(sweep.size());
+  rotations.resize(sweep.size());
   const auto placeInEnd = [&](const SweepMotion& mo) {
     scan_end.resize(sweep.size());
     const Eigen::Matrix3d R_b = mo.begin().linear(), R_eT = mo.end().linear().transpose();
     const Eigen::Vector3d t_b = mo.begin().translation(), t_e = mo.end().translation();
     for (std::size_t j = 0; j < sweep.size(); ++j) {
       const double sj = sweep[j].s;
-      so3ExpAndRightJacobian(sj * mo.phi(), at_time[j].E, at_time[j].Jr);
-      const Eigen::Vector3d p_world = R_b * (at_time[j].E * sweep[j].p_body) + (1.0 - sj) * t_b + sj * t_e;
+      so3ExpAndRightJacobian(sj * mo.phi(), rotations[j].E, rotations[j].Jr);
+      const Eigen::Vector3d p_world = R_b * (rotations[j].E * sweep[j].p_body) + (1.0 - sj) * t_b + sj * t_e;
       scan_end[j] = R_eT * (p_world - t_e);
     }
   };
@@ -254,7 +253,7 @@ inline SweepAlignResult alignSweepToMap(const vmpp::PointToPlaneMatcher<double>&
       const double spread2 = r.variance + (r.J_pose * cov_gate * r.J_pose.transpose())(0, 0);
       const double z = std::abs(r.h) / std::sqrt(spread2);
       const double w = (z <= a.huber_k ? 1.0 : a.huber_k / z) / r.variance;
-      const SweepPointRotation& at = at_time[r.point_index];
+      const SweepPointRotation& at = rotations[r.point_index];
       const Eigen::Matrix<double, 1, 12> J = m.residualJacobian(r.normal_world, sp.p_body, sp.s, at.E, at.Jr);
       // Lower half of H += w·JᵀJ (78 of its 144 products; Eigen's rankUpdate for this fixed size
       // goes through its general product path).
