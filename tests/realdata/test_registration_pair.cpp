@@ -80,3 +80,53 @@ TEST_CASE("registration_pair: coarse-to-fine from the identity", "[realdata][reg
                                << (r.retried ? ", retried" : ""));
   CHECK(dt < 0.02);
 }
+
+// Whether the pair is rigid at the 0.1° asked: parts of the source, each registered from the
+// reference as above, should agree to within their formal uncertainty if one rigid transform
+// relates the two scans. They do not: the first and second half of the sweep (the file is in firing
+// order) end 0.98° apart, and the lower and upper 16 beams (the HDL-32E fires them alternately, so
+// even and odd points) 0.58° apart, against formal σ (H⁻¹) of 0.005–0.007°. The same test on a
+// simulated pair (tests/examples/test_registration_skew.cpp) gives parts within 0.03° of each other
+// when the sweeps are de-skewed exactly, and time halves 0.33° apart when they are raw.
+TEST_CASE("registration_pair: parts of the source scan disagree by more than 0.1 deg", "[realdata][registration]") {
+  const std::string dir = std::getenv("VMPP_DATASET_DIR");
+  const auto target = vmpp_examples::readPly(dir + "/target.ply");
+  const auto source = vmpp_examples::readPly(dir + "/source.ply");
+  Eigen::Matrix4d T_ref;
+  std::ifstream tf(dir + "/T_target_source.txt");
+  for (int i = 0; i < 16; ++i) tf >> T_ref(i / 4, i % 4);
+  REQUIRE(tf);
+  const vmpp::PointNoiseModeld noise;
+  vmpp::VoxelMapd map;
+  map.insert(target, Eigen::Isometry3d::Identity(), noise);
+  const vmpp::PointToPlaneMatcher<double> matcher(map);
+  vmpp_examples::AlignSettings settings;
+  settings.prior_translation_sigma_m = 0.1;
+  settings.prior_rotation_sigma_rad = 0.02;
+  settings.max_iterations = 100;  // the upper beams alone creep for 40 (0.013° past the 30th)
+  const std::size_t n = source.size();
+  std::vector<std::vector<Eigen::Vector3f>> parts(4);  // first half, second half; even, odd points
+  for (std::size_t i = 0; i < n; ++i) {
+    parts[i < n / 2 ? 0 : 1].push_back(source[i]);
+    parts[2 + i % 2].push_back(source[i]);
+  }
+  std::vector<vmpp_examples::AlignResult> r;
+  for (const auto& p : parts) {
+    r.push_back(vmpp_examples::alignToMap(matcher, p, noise, Eigen::Isometry3d(T_ref), settings));
+    INFO("part " << r.size() - 1 << ": " << r.back().iterations << " iterations");
+    CHECK(r.back().converged);
+  }
+  const double deg = 180.0 / 3.14159265358979323846;
+  const auto apartDeg = [&](int a, int b) {
+    return Eigen::AngleAxisd(r[a].T_world_body.linear().transpose() * r[b].T_world_body.linear()).angle() * deg;
+  };
+  const auto sigmaDeg = [&](int a) { return std::sqrt(r[a].covariance.topLeftCorner<3, 3>().trace()) * deg; };
+  const double halves = apartDeg(0, 1), beams = apartDeg(2, 3);
+  WARN("registration_pair parts: time halves " << halves << " deg apart (formal sigma " << sigmaDeg(0) << ", "
+                                               << sigmaDeg(1) << "), lower/upper beams " << beams << " deg apart ("
+                                               << sigmaDeg(2) << ", " << sigmaDeg(3) << ")");
+  CHECK(halves > 0.3);
+  CHECK(beams > 0.3);
+  CHECK(halves > 20 * (sigmaDeg(0) + sigmaDeg(1)));
+  CHECK(beams > 20 * (sigmaDeg(2) + sigmaDeg(3)));
+}
