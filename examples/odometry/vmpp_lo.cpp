@@ -104,6 +104,12 @@ int main(int argc, char** argv) {
   app.add_flag("--single-resolution", single_resolution, "align against the fine map only (no coarse levels)");
   app.add_option("--coarse-stride", lo.coarse_stride, "coarse levels use every n-th point")->check(CLI::PositiveNumber);
   app.add_option("--coarse-iterations", lo.coarse_iterations, "iteration limit at each coarse level")->check(CLI::PositiveNumber);
+  app.add_option("--planarity-ratio", map_settings.fit.planarity_min_mid_to_min_ratio,
+                 "a voxel's points are planar only when lambda_mid >= this times lambda_min (0: off)")
+      ->check(CLI::NonNegativeNumber);
+  app.add_option("--max-slope-variance", map_settings.fit.max_slope_variance,
+                 "a plane fit whose slope variance exceeds this is rejected")
+      ->check(CLI::PositiveNumber);
   app.add_flag("--no-merging", no_merging, "keep every voxel's plane (no fathers)");
   app.add_option("--change-detection", map_settings.change_hits,
                  "re-open converged voxels contradicted by this many points from one side (0: off)");
