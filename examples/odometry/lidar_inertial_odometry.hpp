@@ -58,6 +58,7 @@ struct LioScanResult {
   Eigen::Matrix<double, 6, 6> cov_pose = Eigen::Matrix<double, 6, 6>::Zero();
   std::size_t points = 0, residuals = 0;
   std::size_t reopened_voxels = 0;  ///< converged voxels re-opened by change detection in this insert
+  std::size_t restarted_voxels = 0;  ///< voxels that, change detection on, collect afresh instead of freezing non-planar
   int iterations = 0;
   bool initialised = false;     ///< false while the static interval is still being collected
   bool unsure = false;
@@ -167,7 +168,9 @@ class LidarInertialOdometry {
     out.cov_pose = P_.topLeftCorner<6, 6>();
     out.unsure = double(out.residuals) < s_.unsure_inlier_fraction * double(std::max<std::size_t>(1, scan.size()));
     // 4. Map insert with the pose covariance.
-    out.reopened_voxels = map_->insert(scan, out.T_world_body, noise_, out.cov_pose).reopened;
+    const vmpp::InsertResult ins = map_->insert(scan, out.T_world_body, noise_, out.cov_pose);
+    out.reopened_voxels = ins.reopened;
+    out.restarted_voxels = ins.restarted_nonplanar;
     return out;
   }
 

@@ -92,7 +92,7 @@ int main(int argc, char** argv) {
 
     std::vector<double> times, ms_scan, ms_sim;
     std::vector<Eigen::Isometry3d> est, gt;
-    std::size_t unsure = 0, imu_next = 0, reopened = 0;
+    std::size_t unsure = 0, imu_next = 0, reopened = 0, restarted = 0;
     const std::size_t n = seq.scanCount();
     for (std::size_t i = 0; i < n; ++i) {
       auto t0 = Clock::now();
@@ -108,6 +108,7 @@ int main(int argc, char** argv) {
       if (!r.initialised) continue;
       unsure += r.unsure ? 1 : 0;
       reopened += r.reopened_voxels;
+      restarted += r.restarted_voxels;
       times.push_back(r.t);
       est.push_back(r.T_world_body);
       if (seq.hasGroundTruth()) gt.push_back(seq.groundTruth(r.t));
@@ -154,7 +155,7 @@ int main(int argc, char** argv) {
     }
     js << ", \"ms_per_scan_median\": " << percentile(ms_scan, 0.5) << ", \"ms_per_scan_p95\": " << percentile(ms_scan, 0.95)
        << ", \"ms_simulate_median\": " << percentile(ms_sim, 0.5) << ", \"peak_rss_mb\": " << double(ru.ru_maxrss) / 1024.0
-       << ", \"fathers\": " << st.fathers << ", \"planar_voxels\": " << st.planar_voxels << ", \"unsure_scans\": " << unsure << ", \"reopened_voxels\": " << reopened
+       << ", \"fathers\": " << st.fathers << ", \"planar_voxels\": " << st.planar_voxels << ", \"unsure_scans\": " << unsure << ", \"reopened_voxels\": " << reopened << ", \"restarted_voxels\": " << restarted
        << ", \"scene\": \"" << (kitti_dir.empty() ? scene : std::string("kitti")) << "\", \"lidar\": \"" << lidar
        << "\", \"change_detection\": " << lio.map.change_hits << ", \"merging\": " << (no_merging ? "false" : "true") << ", \"fusion\": \"" << fusion << "\"}";
     if (!summary_path.empty()) {

@@ -378,3 +378,56 @@ TEST_CASE("change detection re-opens voxels of a moved wall and they converge to
     }
   }
 }
+
+TEMPLATE_TEST_CASE("change detection: a voxel that was still collecting when its surface changed maps the new one",
+                   "[voxel_map][change]", float, double) {
+  using S = TestType;
+  using V3 = vmpp::Vec3<S>;
+  using M3 = vmpp::Mat3<S>;
+  // A 6 m × 3 m wall at x = 0.2 seen for about 25 points per 0.5 m voxel (half of what converges),
+  // then a panel at x = 0.4 in front of it, in the same voxel column, hiding it. Each voxel then
+  // holds both surfaces and fails the planarity test at 50 points.
+  const auto surface = [](std::mt19937_64& rng, double x, int n) {
+    Cloud<S> c;
+    for (int i = 0; i < n; ++i) {
+      const Eigen::Vector3d p = Eigen::Vector3d(x, vmpp_test::uniform(rng, 0, 6), vmpp_test::uniform(rng, 0, 3)) +
+                                0.01 * vmpp_test::gaussVec(rng);
+      c.p.push_back(p.cast<S>());
+      c.cov.push_back(M3::Identity() * S(1e-4));
+    }
+    return c;
+  };
+  for (const std::uint32_t hits : {0u, 5u}) {
+    auto rng = vmpp_test::makeRng(211);
+    vmpp::VoxelMapSettings<S> st;
+    st.change_hits = hits;
+    vmpp::VoxelMap<S> map(st);
+    insertCloud(map, surface(rng, 0.2, 72 * 25));
+    REQUIRE(map.stats().converged == 0);
+    const auto panel = surface(rng, 0.4, 72 * 150);
+    std::size_t restarted = 0;
+    for (std::size_t b = 0; b < panel.p.size(); b += 1200) {
+      const auto r = map.insert(std::vector<V3>(panel.p.begin() + long(b), panel.p.begin() + long(b + 1200)),
+                                std::vector<M3>(panel.cov.begin() + long(b), panel.cov.begin() + long(b + 1200)));
+      restarted += r.restarted_nonplanar;
+      REQUIRE(map.checkInvariants().empty());
+    }
+    int on_panel = 0, total = 0;
+    for (double y = 0.25; y < 6; y += 0.5)
+      for (double z = 0.25; z < 3; z += 0.5) {
+        const V3 q = Eigen::Vector3d(0.4, y, z).cast<S>();
+        const auto m = map.lookup(q);
+        ++total;
+        if (m && std::abs(double(m->plane->signedDistance(q))) < 0.02) ++on_panel;
+      }
+    INFO("change_hits " << hits << ": " << restarted << " restarts, " << on_panel << " of " << total
+                        << " cells see the panel, " << map.stats().converged << " converged");
+    if (hits == 0) {
+      CHECK(restarted == 0);
+      CHECK(on_panel <= total / 10);  // frozen as non-planar: the panel is never mapped there
+    } else {
+      CHECK(restarted >= std::size_t(total) * 9 / 10);
+      CHECK(on_panel >= total * 9 / 10);
+    }
+  }
+}

@@ -70,17 +70,15 @@ TEST_CASE("vmpp_lio: forest completes without divergence", "[sim][lio][forest]")
 }
 
 // The dynamic scene (issue 6): shutter-like panels close 0.2 m in front of every wall half way
-// round the first lap, inside converged voxels. Measured, seeds 1 / 2 / 3 (2-core EPYC VM, Release):
-//   change detection off: ATE 0.0153 / 0.1023 / 0.0151 m, end drift 0.0080 / 0.1163 / 0.0015 %;
-//   change detection 20:  ATE 0.0070 / 0.0068 / 0.0076 m, end drift 0.0078 / 0.0044 / 0.0076 %
-//                         (about 1400 voxels re-opened);
-//   static corridor (one lap, seed 1): ATE 0.0038 m, end drift 0.0028 %.
-// Asserted for seed 1: with change detection the ATE is within 2x the static corridor's (1.84x)
-// and at most 2/3 of the ATE without it (0.46x). Not asserted, because it does not hold: the end
-// drift with change detection is 2.8x the static corridor's, and without change detection only
-// seed 2 fails outright; seeds 1 and 3 end as close as with it.
+// round the first lap, inside converged voxels. Measured on ten seeds (README, "Map life cycle";
+// 2-core EPYC VM, Release): with change detection 5 the end drift is 0.23–1.5x the static
+// corridor's seed by seed (0.84x on the means), the ATE 0.87–1.32x; without it four of the ten
+// fail. Seed 1: change detection 5: ATE 0.0050 m, end drift 0.0023 %, 2143 voxels re-opened;
+// off: 0.0153 m, 0.0080 %; static corridor: 0.0038 m, 0.0028 %.
+// Asserted for seed 1: with change detection the end drift and the ATE are within 2x the static
+// corridor's (issue 6's criterion), and without it both are at least twice as large as with it.
 TEST_CASE("vmpp_lio: dynamic scene, change detection on and off", "[sim][lio][dynamic]") {
-  const std::string on = runLio("--scene dynamic --change-detection 20", "dynamic_cd_on");
+  const std::string on = runLio("--scene dynamic --change-detection 5", "dynamic_cd_on");
   const std::string off = runLio("--scene dynamic", "dynamic_cd_off");
   const std::string fixed = runLio("--scene corridor", "dynamic_static_corridor");
   INFO("change detection on:  " << on);
@@ -92,8 +90,11 @@ TEST_CASE("vmpp_lio: dynamic scene, change detection on and off", "[sim][lio][dy
                        << ate_static << " m; end drift " << d_on << " / " << d_off << " / " << d_static << " %");
   CHECK(num(on, "scans") > 1000);
   CHECK(num(on, "reopened_voxels") > 500);
+  CHECK(num(on, "restarted_voxels") > 100);
   CHECK(num(off, "reopened_voxels") == 0);
+  CHECK(num(off, "restarted_voxels") == 0);
+  CHECK(d_on <= 2.0 * d_static);
   CHECK(ate_on <= 2.0 * ate_static);
-  CHECK(ate_off >= 1.5 * ate_on);
-  CHECK(d_on < 0.5);
+  CHECK(d_off >= 2.0 * d_on);
+  CHECK(ate_off >= 2.0 * ate_on);
 }

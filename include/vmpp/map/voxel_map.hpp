@@ -99,6 +99,13 @@ struct VoxelMapSettings {
   /// and collects afresh, so it can converge to the surface that is there now. The father keeps its
   /// plane for its remaining kids (kids hold no moments of their own, so it cannot be refitted
   /// without the detached voxel).
+  /// With change detection on, a voxel that reaches points_to_converge without a planar fit does not
+  /// give up either (the paper freezes it as non-planar): it drops its points and collects afresh.
+  /// A voxel that was still collecting when its surface changed holds points of both surfaces (a
+  /// wall, then a panel 0.2 m in front of it) and fails the planarity test; frozen, it would never
+  /// map the new surface. Measured on the simulator's `dynamic` scene (README): the mean end drift
+  /// of ten seeds falls from 2.2x to 0.8x the static corridor's. Where nothing changes, a voxel that
+  /// is not planar keeps collecting and refitting, and matches its own fit whenever that passes.
   std::uint32_t change_hits = 0;
   Scalar change_gate_sigma = Scalar(4);
   /// Face margin, in standard deviations of the point along each axis (0: off). A point closer
@@ -158,6 +165,9 @@ struct InsertResult {
   std::size_t merge_skipped_unreliable = 0;  ///< both planes of low extent: not compared
   std::size_t evicted_voxels = 0;  ///< voxels evicted to stay within VoxelMapSettings::max_voxels
   std::size_t reopened = 0;        ///< converged voxels re-opened by change detection
+  /// Voxels that reached points_to_converge without a plane and, change detection being on,
+  /// started collecting afresh instead of freezing as non-planar.
+  std::size_t restarted_nonplanar = 0;
   std::size_t margin_shared = 0;   ///< extra additions to neighbours within the face margin
 };
 
@@ -241,6 +251,7 @@ class VoxelMap {
                                   std::to_string(cov_world.size()) + " covariances");
     InsertResult res;
     newly_converged_.clear();
+    restarted_nonplanar_ = 0;
     ++stamp_;
     for (std::size_t i = 0; i < n; ++i)
       insertOne(Traits::template point<Scalar>(points_world, i), cov_world[i].template cast<Scalar>(), res);
@@ -260,6 +271,7 @@ class VoxelMap {
     const Vector3 t = T_world_body.translation();
     InsertResult res;
     newly_converged_.clear();
+    restarted_nonplanar_ = 0;
     ++stamp_;
     for (std::size_t i = 0; i < n; ++i) {
       const Vector3 p_body = Traits::template point<Scalar>(points_body, i);
@@ -774,6 +786,7 @@ class VoxelMap {
 
   void finishInsert(InsertResult& res) {
     res.newly_converged = newly_converged_.size();
+    res.restarted_nonplanar = restarted_nonplanar_;
     if (settings_.merging) mergeNewlyConverged(res);
   }
 
@@ -949,6 +962,10 @@ class VoxelMap {
       if (pl.has_plane) {
         vx.state = State::kConverged;
         newly_converged_.push_back(v);
+      } else if (settings_.change_hits > 0) {
+        // Change detection: not a plane may be two surfaces, one of them gone (see change_hits).
+        *payloads_[v] = Payload(vx.key.template centre<Scalar>(settings_.voxel_size_m));
+        ++restarted_nonplanar_;
       } else {
         vx.state = State::kNonPlanar;
         payloads_[v].reset();
@@ -1121,6 +1138,7 @@ class VoxelMap {
   std::vector<std::unique_ptr<Payload>> payloads_;  // by voxel id: collecting voxels and fathers only
   PlaneForest forest_;
   std::vector<std::uint32_t> newly_converged_;
+  std::size_t restarted_nonplanar_ = 0;  // InsertResult::restarted_nonplanar of the current insert
   std::uint32_t stamp_ = 0;  // insert calls so far
 };
 
