@@ -14,6 +14,9 @@
 
 #include <cstdlib>
 #include <fstream>
+#include <stdexcept>
+#include <string>
+#include <vector>
 
 #include <vmpp/vmpp.hpp>
 
@@ -22,14 +25,32 @@
 #include "odometry/lidar_odometry.hpp"
 #include "odometry/voxel_grid.hpp"
 
-TEST_CASE("registration_pair: refinement from 5-20 cm / 0.5-2 deg converges to < 2 cm", "[realdata][registration]") {
+namespace registration_pair_test {
+
+/// The dataset folder's two scans and the reference T_target_source.
+struct Pair {
+  std::vector<Eigen::Vector3f> target, source;
+  Eigen::Matrix4d T_ref = Eigen::Matrix4d::Identity();
+};
+
+Pair readPair() {
   const std::string dir = std::getenv("VMPP_DATASET_DIR");
-  const auto target = vmpp_examples::readPly(dir + "/target.ply");
-  const auto source = vmpp_examples::readPly(dir + "/source.ply");
-  Eigen::Matrix4d T_ref;
+  Pair p;
+  p.target = vmpp_examples::readPly(dir + "/target.ply");
+  p.source = vmpp_examples::readPly(dir + "/source.ply");
   std::ifstream tf(dir + "/T_target_source.txt");
-  for (int i = 0; i < 16; ++i) tf >> T_ref(i / 4, i % 4);
-  REQUIRE(tf);
+  for (int i = 0; i < 16; ++i) tf >> p.T_ref(i / 4, i % 4);
+  if (!tf) throw std::runtime_error(dir + "/T_target_source.txt: not 16 numbers");
+  return p;
+}
+
+}  // namespace registration_pair_test
+
+TEST_CASE("registration_pair: refinement from 5-20 cm / 0.5-2 deg converges to < 2 cm", "[realdata][registration]") {
+  const auto pair = registration_pair_test::readPair();
+  const auto& target = pair.target;
+  const auto& source = pair.source;
+  const Eigen::Matrix4d& T_ref = pair.T_ref;
   REQUIRE(target.size() > 50000);
   REQUIRE(source.size() > 50000);
 
@@ -63,13 +84,10 @@ TEST_CASE("registration_pair: refinement from 5-20 cm / 0.5-2 deg converges to <
 }
 
 TEST_CASE("registration_pair: coarse-to-fine from the identity", "[realdata][registration]") {
-  const std::string dir = std::getenv("VMPP_DATASET_DIR");
-  const auto target = vmpp_examples::voxelGridDownsample(vmpp_examples::readPly(dir + "/target.ply"), 0.05, 0.5, 80.0);
-  const auto source = vmpp_examples::voxelGridDownsample(vmpp_examples::readPly(dir + "/source.ply"), 0.3, 0.5, 80.0);
-  Eigen::Matrix4d T_ref;
-  std::ifstream tf(dir + "/T_target_source.txt");
-  for (int i = 0; i < 16; ++i) tf >> T_ref(i / 4, i % 4);
-  REQUIRE(tf);
+  const auto pair = registration_pair_test::readPair();
+  const auto target = vmpp_examples::voxelGridDownsample(pair.target, 0.05, 0.5, 80.0);
+  const auto source = vmpp_examples::voxelGridDownsample(pair.source, 0.3, 0.5, 80.0);
+  const Eigen::Matrix4d& T_ref = pair.T_ref;
   vmpp_examples::LidarOdometry odom;
   odom.process(target);
   const auto r = odom.process(source);
@@ -89,13 +107,10 @@ TEST_CASE("registration_pair: coarse-to-fine from the identity", "[realdata][reg
 // simulated pair (tests/examples/test_registration_skew.cpp) gives parts within 0.03° of each other
 // when the sweeps are de-skewed exactly, and time halves 0.33° apart when they are raw.
 TEST_CASE("registration_pair: parts of the source scan disagree by more than 0.1 deg", "[realdata][registration]") {
-  const std::string dir = std::getenv("VMPP_DATASET_DIR");
-  const auto target = vmpp_examples::readPly(dir + "/target.ply");
-  const auto source = vmpp_examples::readPly(dir + "/source.ply");
-  Eigen::Matrix4d T_ref;
-  std::ifstream tf(dir + "/T_target_source.txt");
-  for (int i = 0; i < 16; ++i) tf >> T_ref(i / 4, i % 4);
-  REQUIRE(tf);
+  const auto pair = registration_pair_test::readPair();
+  const auto& target = pair.target;
+  const auto& source = pair.source;
+  const Eigen::Matrix4d& T_ref = pair.T_ref;
   const vmpp::PointNoiseModeld noise;
   vmpp::VoxelMapd map;
   map.insert(target, Eigen::Isometry3d::Identity(), noise);
