@@ -946,7 +946,7 @@ class VoxelMap {
   }
 
   /// Life cycle (paper §III-C-2): fit once enough points, refit while collecting, converge or give up
-  /// at the limit.
+  /// at the limit (with change detection on, start collecting again instead of giving up).
   void updateVoxel(std::uint32_t v) {
     Voxel& vx = voxels_[v];
     Payload& pl = *payloads_[v];
