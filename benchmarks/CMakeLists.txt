@@ -29,8 +29,9 @@ if(VMPP_BUILD_TESTS)
   add_test(NAME benchmark_smoke_plane COMMAND vmpp_bench_plane --benchmark_min_time=0.001)
   add_test(NAME benchmark_smoke_match COMMAND vmpp_bench_match --benchmark_min_time=0.001)
   add_test(NAME benchmark_smoke_sweep_align COMMAND vmpp_bench_sweep_align --benchmark_min_time=0.001)
-  # The face-margin build has no 10^4-point case; its 10^5 one runs. (Every 10^5 case: 17 s of the
-  # suite's time, where these take 7 s.)
+  # The face-margin and change-detection builds have no 10^4-point case; their 10^5 ones run. (Every
+  # 10^5 case: 17 s of the suite's time, where these take 7 s.)
   add_test(NAME benchmark_smoke_voxel_map
-           COMMAND vmpp_bench_voxel_map --benchmark_min_time=0.001 "--benchmark_filter=/10000/|BuildFaceMargin/100000/")
+           COMMAND vmpp_bench_voxel_map --benchmark_min_time=0.001
+                   "--benchmark_filter=/10000/|BuildFaceMargin/100000/|BuildChangeDetection/100000/")
 endif()

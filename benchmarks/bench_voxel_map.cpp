@@ -1,5 +1,6 @@
 // VoxelMap: insert per point in steady state, lookup-to-root per query, and merge cost per newly
-// converged voxel, at maps of 10^4 … 10^7 points (the cost must stay flat with map size).
+// converged voxel, at maps of 10^4 … 10^7 points (the cost must stay flat with map size); the
+// cost of the face margin and of change detection on a map built from scratch.
 //
 // Scene: a square floor with a grid of 3 m walls every 5 m (many planes, many merges), 2 cm noise,
 // ~400 points per m². The map side grows with the number of points.
@@ -179,6 +180,33 @@ void BM_BuildFaceMargin(benchmark::State& state) {
   state.counters["shared_per_point"] = double(shared) / double(n);
 }
 
+/// Build a map from scratch out of n scene points with change detection off (arg 1 = 0) or on
+/// (change_hits = 5): the ratio is what change detection costs where nothing changes — the score
+/// of every point that lands in a converged voxel, and the voxels that fail the planarity test
+/// (where floor and walls meet) collecting again instead of freezing.
+void BM_BuildChangeDetection(benchmark::State& state) {
+  const auto n = std::size_t(state.range(0));
+  const double side = sideFor(n);
+  const Cloud scene = trajectoryOrder(makeScene(n, side, 1), side);
+  std::size_t restarted = 0, collecting = 0, voxels = 0, bytes = 0;
+  for (auto _ : state) {
+    vmpp::VoxelMapSettings<double> s;
+    s.change_hits = std::uint32_t(state.range(1));
+    vmpp::VoxelMapd map(s);
+    const auto res = map.insert(scene.p, scene.cov);
+    restarted = res.restarted_nonplanar;
+    const auto st = map.stats();
+    collecting = st.collecting;
+    voxels = st.voxels;
+    bytes = st.bytes_held;
+    benchmark::DoNotOptimize(res);
+  }
+  state.SetItemsProcessed(state.iterations() * std::int64_t(n));
+  state.counters["restarts_per_point"] = double(restarted) / double(n);
+  state.counters["collecting_share"] = double(collecting) / double(voxels);
+  state.counters["bytes_held"] = double(bytes);
+}
+
 }  // namespace
 
 BENCHMARK(BM_InsertSteadyState)
@@ -192,5 +220,6 @@ BENCHMARK(BM_ConvergeAndMerge)
     ->Unit(benchmark::kMillisecond);
 
 BENCHMARK(BM_BuildFaceMargin)->ArgsProduct({{100000, 1000000}, {0, 3}})->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_BuildChangeDetection)->ArgsProduct({{100000, 1000000}, {0, 5}})->Unit(benchmark::kMillisecond);
 
 BENCHMARK_MAIN();

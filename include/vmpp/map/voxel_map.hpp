@@ -105,7 +105,10 @@ struct VoxelMapSettings {
   /// wall, then a panel 0.2 m in front of it) and fails the planarity test; frozen, it would never
   /// map the new surface. Measured on the simulator's `dynamic` scene (README): the mean end drift
   /// of ten seeds falls from 2.2x to 0.8x the static corridor's. Where nothing changes, a voxel that
-  /// is not planar keeps collecting and refitting, and matches its own fit whenever that passes.
+  /// is not planar keeps collecting and refitting, and matches its own fit whenever that passes; it
+  /// also keeps its plane record (benchmarks/bench_voxel_map.cpp: 1.4x the bytes and 1.09x the time
+  /// for a floor-and-walls map built from scratch). memoryBoundBytes() already counts a record for
+  /// every voxel.
   std::uint32_t change_hits = 0;
   Scalar change_gate_sigma = Scalar(4);
   /// Face margin, in standard deviations of the point along each axis (0: off). A point closer
