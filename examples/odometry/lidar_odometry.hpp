@@ -90,6 +90,9 @@ struct ScanResult {
   bool unsure = false;
   bool aligned = false;  ///< the pose comes from alignment (not the first scan's, not an empty scan's prediction)
   double ms_insert = 0.0;  ///< wall time of inserting the scan into the maps (fine and coarse)
+  /// Change detection in the fine map at this scan's insert (VoxelMapSettings::change_hits):
+  /// converged voxels re-opened, and non-planar voxels that collect afresh.
+  std::size_t reopened_voxels = 0, restarted_voxels = 0;
 };
 
 class LidarOdometry {
@@ -177,7 +180,9 @@ class LidarOdometry {
   ScanResult insert(const std::vector<Eigen::Vector3d>& scan_body, ScanResult aligned) {
     if (aligned.aligned) fractions_.push_back(aligned.inlier_fraction);
     const auto t_insert = std::chrono::steady_clock::now();
-    fine_->insert(scan_body, aligned.T_world_body, noise_, aligned.covariance);
+    const vmpp::InsertResult fine = fine_->insert(scan_body, aligned.T_world_body, noise_, aligned.covariance);
+    aligned.reopened_voxels = fine.reopened;
+    aligned.restarted_voxels = fine.restarted_nonplanar;
     for (auto& m : coarse_) m->insert(scan_body, aligned.T_world_body, noise_, aligned.covariance);
     aligned.ms_insert = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t_insert).count();
     poses_.push_back(aligned.T_world_body);

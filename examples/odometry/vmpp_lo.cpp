@@ -150,7 +150,7 @@ int main(int argc, char** argv) {
     vmpp_examples::LidarOdometry odom(lo);
     std::vector<Eigen::Isometry3d> est, ref = seq.poses;
     std::vector<double> times = seq.times, ms_scan, ms_load, ms_down, ms_register, ms_align, ms_insert;
-    std::size_t unsure = 0, retried = 0, static_scans = 0;
+    std::size_t unsure = 0, retried = 0, static_scans = 0, reopened = 0, restarted = 0;
     Eigen::Isometry3d T_first_lidar = Eigen::Isometry3d::Identity();  // simulated: the world is the first sweep's end
     // Error of the estimate T of scan i against the reference, both taken relative to their first pose.
     const auto errorAgainstReference = [&](std::size_t i, const Eigen::Isometry3d& T) -> Eigen::Isometry3d {
@@ -241,6 +241,8 @@ int main(int argc, char** argv) {
       ms_align.push_back(ms_register.back() - r.ms_insert);
       unsure += r.unsure ? 1 : 0;
       retried += r.retried ? 1 : 0;
+      reopened += r.reopened_voxels;
+      restarted += r.restarted_voxels;
       const Eigen::Isometry3d& T = r.T_world_body;
       if (verbose) {
         std::fprintf(stderr, "\nscan %zu: %zu points, inliers %.3f, %d iterations%s%s", i, scan.size(),
@@ -292,7 +294,8 @@ int main(int argc, char** argv) {
        << ", \"ms_map_insert_median\": " << percentile(ms_insert, 0.5)
        << ", \"peak_rss_mb\": " << double(ru.ru_maxrss) / 1024.0 << ", \"fathers\": " << st.fathers
        << ", \"planar_voxels\": " << st.planar_voxels << ", \"unsure_scans\": " << unsure << ", \"retried_scans\": " << retried
-       << ", \"static_scans\": " << static_scans << ", \"change_detection\": " << map_settings.change_hits << ", \"merging\": " << (no_merging ? "false" : "true") << ", \"fusion\": \"" << fusion << "\"";
+       << ", \"static_scans\": " << static_scans << ", \"change_detection\": " << map_settings.change_hits
+       << ", \"reopened_voxels\": " << reopened << ", \"restarted_voxels\": " << restarted << ", \"merging\": " << (no_merging ? "false" : "true") << ", \"fusion\": \"" << fusion << "\"";
     if (sim) js << ", \"scene\": \"" << scene << "\", \"lidar\": \"" << lidar << "\", \"deskew\": \"" << deskew_mode << "\", \"deskew_passes\": " << deskew_passes;
     js << "}";
     if (!summary_path.empty()) {
