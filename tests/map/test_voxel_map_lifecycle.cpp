@@ -42,6 +42,20 @@ Cloud<S> roomScene(std::mt19937_64& rng, const Eigen::Vector3d& origin, int per_
   return c;
 }
 
+/// n points of the 6 m × 3 m wall x = const (y in [0, 6], z in [0, 3]), 1 cm noise: the change
+/// detection tests' surfaces.
+template <typename S>
+Cloud<S> wallAtX(std::mt19937_64& rng, double x, int n) {
+  Cloud<S> c;
+  for (int i = 0; i < n; ++i) {
+    const Eigen::Vector3d p = Eigen::Vector3d(x, vmpp_test::uniform(rng, 0, 6), vmpp_test::uniform(rng, 0, 3)) +
+                              0.01 * vmpp_test::gaussVec(rng);
+    c.p.push_back(p.cast<S>());
+    c.cov.push_back((1e-4 * Eigen::Matrix3d::Identity()).cast<S>());
+  }
+  return c;
+}
+
 template <typename S>
 void insertCloud(vmpp::VoxelMap<S>& map, const Cloud<S>& c, std::size_t batch = 5000) {
   for (std::size_t b = 0; b < c.p.size(); b += batch) {
@@ -331,27 +345,18 @@ TEST_CASE("bad input sweep: every case gives a status or a named error, and the 
 TEST_CASE("change detection re-opens voxels of a moved wall and they converge to where it is now",
           "[voxel_map][change]") {
   // A 6 m × 3 m wall at x = 0.2 converges (merged); then it is at x = 0.35 (same voxel column).
-  const auto wall = [](std::mt19937_64& rng, double x, int n) {
-    Cloud<double> c;
-    for (int i = 0; i < n; ++i) {
-      c.p.push_back(Eigen::Vector3d(x, vmpp_test::uniform(rng, 0, 6), vmpp_test::uniform(rng, 0, 3)) +
-                    0.01 * vmpp_test::gaussVec(rng));
-      c.cov.push_back(1e-4 * Eigen::Matrix3d::Identity());
-    }
-    return c;
-  };
   for (const std::uint32_t hits : {0u, 20u}) {
     auto rng = vmpp_test::makeRng(107);
     vmpp::VoxelMapSettings<double> st;
     st.change_hits = hits;
     vmpp::VoxelMapd map(st);
-    insertCloud(map, wall(rng, 0.2, 20000));
+    insertCloud(map, wallAtX<double>(rng, 0.2, 20000));
     REQUIRE(map.stats().fathers >= 1);
     const auto before = map.lookup(Eigen::Vector3d(0.2, 3, 1.5));
     REQUIRE(before);
     CHECK(std::abs(before->plane->signedDistance(Eigen::Vector3d(0.2, 3, 1.5))) < 0.01);
     std::size_t reopened = 0;
-    const auto moved = wall(rng, 0.35, 40000);
+    const auto moved = wallAtX<double>(rng, 0.35, 40000);
     for (std::size_t b = 0; b < moved.p.size(); b += 2000) {
       const auto r = map.insert(std::vector<Eigen::Vector3d>(moved.p.begin() + long(b), moved.p.begin() + long(b + 2000)),
                                 std::vector<Eigen::Matrix3d>(moved.cov.begin() + long(b), moved.cov.begin() + long(b + 2000)));
@@ -387,24 +392,14 @@ TEMPLATE_TEST_CASE("change detection: a voxel that was still collecting when its
   // A 6 m × 3 m wall at x = 0.2 seen for about 25 points per 0.5 m voxel (half of what converges),
   // then a panel at x = 0.4 in front of it, in the same voxel column, hiding it. Each voxel then
   // holds both surfaces and fails the planarity test at 50 points.
-  const auto surface = [](std::mt19937_64& rng, double x, int n) {
-    Cloud<S> c;
-    for (int i = 0; i < n; ++i) {
-      const Eigen::Vector3d p = Eigen::Vector3d(x, vmpp_test::uniform(rng, 0, 6), vmpp_test::uniform(rng, 0, 3)) +
-                                0.01 * vmpp_test::gaussVec(rng);
-      c.p.push_back(p.cast<S>());
-      c.cov.push_back(M3::Identity() * S(1e-4));
-    }
-    return c;
-  };
   for (const std::uint32_t hits : {0u, 5u}) {
     auto rng = vmpp_test::makeRng(211);
     vmpp::VoxelMapSettings<S> st;
     st.change_hits = hits;
     vmpp::VoxelMap<S> map(st);
-    insertCloud(map, surface(rng, 0.2, 72 * 25));
+    insertCloud(map, wallAtX<S>(rng, 0.2, 72 * 25));
     REQUIRE(map.stats().converged == 0);
-    const auto panel = surface(rng, 0.4, 72 * 150);
+    const auto panel = wallAtX<S>(rng, 0.4, 72 * 150);
     std::size_t restarted = 0;
     for (std::size_t b = 0; b < panel.p.size(); b += 1200) {
       const auto r = map.insert(std::vector<V3>(panel.p.begin() + long(b), panel.p.begin() + long(b + 1200)),
