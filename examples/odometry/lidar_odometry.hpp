@@ -39,8 +39,21 @@
 
 namespace vmpp_examples {
 
+/// The map settings LidarOdometry starts from: the library's defaults with change detection on
+/// (VoxelMapSettings::change_hits = 5). LiDAR-only odometry has nothing but the map to tell it that a
+/// mapped surface moved: on the simulator's `dynamic` scene it is lost without change detection
+/// (ATE 2.2 m) and holds to 0.13 m with it; where nothing moves it changes the other simulated
+/// scenes' ATE by −25 % to +10 % and `balm_dev`'s not at all (README, "vmpp_lo on the simulator").
+/// change_hits = 0 gives the paper's map.
+inline vmpp::VoxelMapSettings<double> lidarOdometryMapSettings() {
+  vmpp::VoxelMapSettings<double> s;
+  s.change_hits = 5;
+  return s;
+}
+
 struct LidarOdometrySettings {
-  vmpp::VoxelMapSettings<double> map;   ///< the fine map (its voxel_size_m is the fine level)
+  /// The fine map (its voxel_size_m is the fine level); the coarse maps copy it with their own voxel size.
+  vmpp::VoxelMapSettings<double> map = lidarOdometryMapSettings();
   AlignSettings align;                  ///< fine-level alignment; coarse levels derive from it
   /// Voxel sizes of the coarse maps, coarsest first; empty gives single-resolution alignment.
   std::vector<double> coarse_voxels_m{2.0, 1.0};

@@ -112,7 +112,8 @@ int main(int argc, char** argv) {
       ->check(CLI::PositiveNumber);
   app.add_flag("--no-merging", no_merging, "keep every voxel's plane (no fathers)");
   app.add_option("--change-detection", map_settings.change_hits,
-                 "re-open converged voxels contradicted by this many points from one side (0: off)");
+                 "re-open converged voxels contradicted by this many points from one side (0: off, the paper's map)")
+      ->capture_default_str();
   app.add_option("--fusion", fusion, "father fusion: exact, information or trace")
       ->check(CLI::IsMember({"exact", "information", "trace"}));
   app.add_flag("--verbose", verbose, "one diagnostic line per scan on stderr");
