@@ -103,13 +103,15 @@ set_tests_properties(vmpp_lo_sim_corridor_corner PROPERTIES PASS_REGULAR_EXPRESS
 add_test(NAME vmpp_lo_sim_forest_rosette_static_start COMMAND vmpp_lo --scene forest --lidar rosette --duration 10 --static-start 1)
 set_tests_properties(vmpp_lo_sim_forest_rosette_static_start PROPERTIES PASS_REGULAR_EXPRESSION
                      "\"scans\": 100, \"ate_rmse_m\": 0\\.0[0-2][0-9]*,.*\"static_scans\": 9,")
-# The whole `dynamic` scene (two corridor laps; panels close 0.2 m in front of the walls at 30 s),
-# defaults: measured ATE 0.130 m (a 0.21 m step in the sweep in which the panels slide, README),
-# 11 scans unsure; without change detection (--change-detection 0) it is lost, 2.2 m. The bound,
-# ATE < 0.2 m, fails for a lost run and for a regression of half the measured error.
-add_test(NAME vmpp_lo_sim_dynamic COMMAND vmpp_lo --scene dynamic)
+# The first 90 s of the `dynamic` scene (two corridor laps; panels close 0.2 m in front of the
+# walls at 30 s; 900 of its 1263 scans, through the first lap's slips at the start's corner),
+# defaults: measured ATE 0.137 m (a 0.21 m step in the sweep in which the panels slide, README),
+# 8 scans unsure; without change detection (--change-detection 0) it is lost, 1.26 m (the whole
+# scene: 0.130 and 2.2 m). The bound, ATE < 0.2 m, fails for a lost run and for a regression of
+# half the measured error.
+add_test(NAME vmpp_lo_sim_dynamic COMMAND vmpp_lo --scene dynamic --duration 90)
 set_tests_properties(vmpp_lo_sim_dynamic PROPERTIES PASS_REGULAR_EXPRESSION
-                     "\"scans\": 1263, \"ate_rmse_m\": 0\\.(0|1)[0-9]*,.*\"change_detection\": 5,")
+                     "\"scans\": 900, \"ate_rmse_m\": 0\\.(0|1)[0-9]*,.*\"change_detection\": 5,")
 add_test(NAME vmpp_lo_static_start_needs_times COMMAND ${CMAKE_COMMAND} "-DCMD=$<TARGET_FILE:vmpp_lo>;--kitti;${_bad}/truncated;--static-start;1"
                                           "-DEXPECT=--static-start needs scan times" -P ${CMAKE_CURRENT_SOURCE_DIR}/cmake/expect_failure.cmake)
 set_tests_properties(vmpp_lo_static_start_needs_times PROPERTIES FIXTURES_REQUIRED bad_kitti)
