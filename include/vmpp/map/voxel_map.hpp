@@ -254,7 +254,6 @@ class VoxelMap {
                                   std::to_string(cov_world.size()) + " covariances");
     InsertResult res;
     newly_converged_.clear();
-    restarted_nonplanar_ = 0;
     ++stamp_;
     for (std::size_t i = 0; i < n; ++i)
       insertOne(Traits::template point<Scalar>(points_world, i), cov_world[i].template cast<Scalar>(), res);
@@ -274,7 +273,6 @@ class VoxelMap {
     const Vector3 t = T_world_body.translation();
     InsertResult res;
     newly_converged_.clear();
-    restarted_nonplanar_ = 0;
     ++stamp_;
     for (std::size_t i = 0; i < n; ++i) {
       const Vector3 p_body = Traits::template point<Scalar>(points_body, i);
@@ -789,7 +787,6 @@ class VoxelMap {
 
   void finishInsert(InsertResult& res) {
     res.newly_converged = newly_converged_.size();
-    res.restarted_nonplanar = restarted_nonplanar_;
     if (settings_.merging) mergeNewlyConverged(res);
   }
 
@@ -840,7 +837,7 @@ class VoxelMap {
       }
     }
     ++res.accepted;
-    updateVoxel(v);
+    updateVoxel(v, res);
     if (settings_.face_margin_sigma > Scalar(0)) shareAcrossFaces(v, *key, p, cov, res);
   }
 
@@ -869,7 +866,7 @@ class VoxelMap {
       if (!ref || !(std::abs(ref->normal()(a)) >= min_cos)) continue;
       if (!pl.acc.add(p, cov)) continue;
       ++res.margin_shared;
-      updateVoxel(nv);
+      updateVoxel(nv, res);
     }
   }
 
@@ -950,7 +947,7 @@ class VoxelMap {
 
   /// Life cycle (paper §III-C-2): fit once enough points, refit while collecting, converge or give up
   /// at the limit (with change detection on, start collecting again instead of giving up).
-  void updateVoxel(std::uint32_t v) {
+  void updateVoxel(std::uint32_t v, InsertResult& res) {
     Voxel& vx = voxels_[v];
     Payload& pl = *payloads_[v];
     const auto n = pl.acc.size();
@@ -967,8 +964,8 @@ class VoxelMap {
         newly_converged_.push_back(v);
       } else if (settings_.change_hits > 0) {
         // Change detection: not a plane may be two surfaces, one of them gone (see change_hits).
-        *payloads_[v] = Payload(vx.key.template centre<Scalar>(settings_.voxel_size_m));
-        ++restarted_nonplanar_;
+        pl = Payload(vx.key.template centre<Scalar>(settings_.voxel_size_m));
+        ++res.restarted_nonplanar;
       } else {
         vx.state = State::kNonPlanar;
         payloads_[v].reset();
@@ -1141,7 +1138,6 @@ class VoxelMap {
   std::vector<std::unique_ptr<Payload>> payloads_;  // by voxel id: collecting voxels and fathers only
   PlaneForest forest_;
   std::vector<std::uint32_t> newly_converged_;
-  std::size_t restarted_nonplanar_ = 0;  // InsertResult::restarted_nonplanar of the current insert
   std::uint32_t stamp_ = 0;  // insert calls so far
 };
 
