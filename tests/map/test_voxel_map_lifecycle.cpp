@@ -1,6 +1,7 @@
 // Map life cycle: save/load round trip and damaged files, eviction consistent with merging
-// (randomised operation sequences with invariant checks), a memory-bounded soak over a 2.5 km
-// simulated drive, and a bad-input sweep with the invariants checked after each case.
+// (randomised operation sequences with invariant checks), one refit per insert against a refit per
+// point, a memory-bounded soak over a 2.5 km simulated drive, and a bad-input sweep with the
+// invariants checked after each case.
 #include <catch2/catch.hpp>
 
 #include <limits>
@@ -231,6 +232,77 @@ TEST_CASE("randomised inserts and evictions keep every invariant", "[voxel_map][
     else CHECK(reopened > 50);
     CHECK_THROWS_WITH(map.evictOutside(Eigen::Vector3d(0, 0, std::nan("")), 1.0), Catch::Contains("finite"));
   }
+}
+
+TEMPLATE_TEST_CASE("an insert leaves the map that a refit after every point gives", "[voxel_map][lifecycle]", float,
+                   double) {
+  // VoxelMap refits a collecting voxel once per insert (and where the face margin reads a plane
+  // mid-insert), not after every point. The same points, one insert each, refit after every
+  // point: both maps must hold the same voxels, states and planes, bit for bit. Merging is off
+  // (it runs at the end of each insert, so the batching would change the merge order), and the
+  // map has no voxel bound (eviction order follows the insert count). The face margin shares
+  // points across the room's walls, which lie on voxel faces, and change detection re-opens and
+  // restarts voxels when the ramp and a wall move.
+  using S = TestType;
+  auto rng = vmpp_test::makeRng(131);
+  vmpp::VoxelMapSettings<S> st;
+  st.merging = false;
+  st.change_hits = 3;
+  vmpp::VoxelMap<S> batched(st), single(st);
+  Cloud<S> all = roomScene<S>(rng, Eigen::Vector3d::Zero(), 3000);
+  Cloud<S> moved = roomScene<S>(rng, Eigen::Vector3d(0.2, 0, 0.1), 1500);
+  all.p.insert(all.p.end(), moved.p.begin(), moved.p.end());
+  all.cov.insert(all.cov.end(), moved.cov.begin(), moved.cov.end());
+  vmpp::InsertResult sum_b, sum_s;
+  const auto add = [](vmpp::InsertResult& a, const vmpp::InsertResult& r) {
+    a.accepted += r.accepted;
+    a.newly_converged += r.newly_converged;
+    a.margin_shared += r.margin_shared;
+    a.reopened += r.reopened;
+    a.restarted_nonplanar += r.restarted_nonplanar;
+  };
+  const std::size_t batch = 2500;
+  for (std::size_t b = 0; b < all.p.size(); b += batch) {
+    const std::size_t e = std::min(all.p.size(), b + batch);
+    add(sum_b, batched.insert(std::vector<vmpp::Vec3<S>>(all.p.begin() + long(b), all.p.begin() + long(e)),
+                              std::vector<vmpp::Mat3<S>>(all.cov.begin() + long(b), all.cov.begin() + long(e))));
+    REQUIRE(batched.checkInvariants().empty());
+  }
+  for (std::size_t i = 0; i < all.p.size(); ++i)
+    add(sum_s, single.insert(std::vector<vmpp::Vec3<S>>{all.p[i]}, std::vector<vmpp::Mat3<S>>{all.cov[i]}));
+  REQUIRE(single.checkInvariants().empty());
+  INFO(sum_b.margin_shared << " shared across faces, " << sum_b.newly_converged << " converged, " << sum_b.reopened
+                           << " re-opened, " << sum_b.restarted_nonplanar << " restarted");
+  CHECK(sum_b.margin_shared > 1000);  // the cases the deferral must get right are there
+  CHECK(sum_b.reopened > 10);
+  CHECK(sum_b.restarted_nonplanar > 10);
+  CHECK(sum_b.accepted == sum_s.accepted);
+  CHECK(sum_b.newly_converged == sum_s.newly_converged);
+  CHECK(sum_b.margin_shared == sum_s.margin_shared);
+  CHECK(sum_b.reopened == sum_s.reopened);
+  CHECK(sum_b.restarted_nonplanar == sum_s.restarted_nonplanar);
+  const auto sb = batched.stats(), ss = single.stats();
+  REQUIRE(sb.voxels == ss.voxels);
+  CHECK(sb.collecting == ss.collecting);
+  CHECK(sb.planar_voxels == ss.planar_voxels);
+  CHECK(sb.converged == ss.converged);
+  CHECK(sb.points_held == ss.points_held);
+  std::size_t differ = 0, planes = 0;
+  for (std::uint32_t v = 0; v < sb.voxels; ++v) {
+    const auto mb = batched.lookupVoxel(v), ms = single.lookupVoxel(v);
+    if (bool(mb) != bool(ms)) {
+      ++differ;
+      continue;
+    }
+    if (!mb) continue;
+    ++planes;
+    if (mb->converged != ms->converged || mb->father_id != ms->father_id ||
+        mb->plane->params() != ms->plane->params() || mb->plane->covariance() != ms->plane->covariance())
+      ++differ;
+  }
+  INFO(planes << " planes compared");
+  CHECK(planes > 500);
+  CHECK(differ == 0);
 }
 
 TEST_CASE("soak: 1e7 points over a 2.5 km drive stay under the memory bound", "[voxel_map][eviction][soak]") {

@@ -228,6 +228,7 @@ class VoxelMap {
       forest_.reserve(settings_.max_voxels);
       table_.reserve(settings_.max_voxels);
       newly_converged_.reserve(settings_.max_voxels);
+      stale_.reserve(settings_.max_voxels);
     }
   }
   VoxelMap(VoxelMap&&) noexcept = default;
@@ -351,7 +352,7 @@ class VoxelMap {
     }
     s.bytes_held = table_.bytesHeld() + voxels_.capacity() * sizeof(Voxel) +
                    payloads_.capacity() * sizeof(std::unique_ptr<Payload>) + forest_.bytesHeld() + payload_bytes +
-                   newly_converged_.capacity() * sizeof(std::uint32_t);
+                   (newly_converged_.capacity() + stale_.capacity()) * sizeof(std::uint32_t);
     return s;
   }
 
@@ -378,7 +379,7 @@ class VoxelMap {
     const std::size_t n = settings_.max_voxels;
     if (n == 0) return 0;
     const std::size_t per_voxel =
-        sizeof(Voxel) + sizeof(std::unique_ptr<Payload>) + sizeof(Payload) + sizeof(std::uint32_t);
+        sizeof(Voxel) + sizeof(std::unique_ptr<Payload>) + sizeof(Payload) + 2 * sizeof(std::uint32_t);
     return table_.bytesHeld() + n * per_voxel + forest_.bytesHeld();
   }
 
@@ -457,6 +458,17 @@ class VoxelMap {
         case State::kCollecting:
           if (r != v) return id("collecting but in a tree");
           if (!pl) return id("collecting without a plane record");
+          if (pl->stale) return id("collecting with a stale fit");
+          // Its plane state is the fit of its moments (addedPoint defers fits only within an insert).
+          if (pl->acc.size() >= settings_.points_to_first_fit) {
+            const auto fit = pl->acc.fit(settings_.fit);
+            const bool planar = fit && fit->planar;
+            if (pl->has_plane != planar) return id("plane state is not the fit of its points");
+            if (planar && (pl->plane.params() != fit->plane.params() || pl->plane.covariance() != fit->plane.covariance()))
+              return id("plane is not the fit of its points");
+          } else if (pl->has_plane) {
+            return id("a plane from fewer points than points_to_first_fit");
+          }
           break;
         case State::kNonPlanar:
           if (r != v) return id("non-planar but in a tree");
@@ -679,6 +691,7 @@ class VoxelMap {
     payloads_.clear();
     forest_.clear();
     newly_converged_.clear();
+    stale_.clear();
   }
 
  private:
@@ -688,6 +701,7 @@ class VoxelMap {
     Plane<Scalar> plane;  // first: queries read only the plane, and only its first cache lines
     bool has_plane = false;
     bool reliable = false;  // λ_mid ≥ reliable_extent_ratio·λ_min: may take part in eq. 9
+    bool stale = false;     // points added since the last fit (only within an insert; see addedPoint)
     PlaneAccumulator<Scalar> acc;
     explicit Payload(const Vector3& anchor) : acc(anchor) {}
   };
@@ -727,6 +741,7 @@ class VoxelMap {
     payloads_.clear();
     forest_.clear();
     newly_converged_.clear();
+    stale_.clear();
   }
 
   /// Keeps the voxels for which keep(voxel) is true (called once per voxel in id order), in place:
@@ -782,10 +797,15 @@ class VoxelMap {
     for (const std::uint32_t v : newly_converged_)
       if (new_id[v] != VoxelHashTable::kEmpty) newly_converged_[k++] = new_id[v];
     newly_converged_.resize(k);
+    k = 0;
+    for (const std::uint32_t v : stale_)
+      if (new_id[v] != VoxelHashTable::kEmpty) stale_[k++] = new_id[v];
+    stale_.resize(k);
     return res;
   }
 
   void finishInsert(InsertResult& res) {
+    refitStale(res);
     res.newly_converged = newly_converged_.size();
     if (settings_.merging) mergeNewlyConverged(res);
   }
@@ -837,8 +857,41 @@ class VoxelMap {
       }
     }
     ++res.accepted;
-    updateVoxel(v, res);
+    addedPoint(v, res);
     if (settings_.face_margin_sigma > Scalar(0)) shareAcrossFaces(v, *key, p, cov, res);
+  }
+
+  /// A point went into collecting voxel v. The fit is a function of the accumulated moments alone,
+  /// so between the first fit and convergence it is refreshed once per insert (refitStale) or when
+  /// something reads the plane within the insert (freshPlane), not after every point: the map
+  /// after an insert is the one a refit per point gives, byte for byte, and a scan that adds 40
+  /// points to a voxel costs one eigen-decomposition there instead of 40. The fits that change the
+  /// voxel's state are taken at once: the first one, and the one at points_to_converge.
+  void addedPoint(std::uint32_t v, InsertResult& res) {
+    Payload& pl = *payloads_[v];
+    const auto n = pl.acc.size();
+    if (n <= settings_.points_to_first_fit || n >= settings_.points_to_converge) {
+      pl.stale = false;  // before updateVoxel, which may release the payload
+      updateVoxel(v, res);
+    } else if (!pl.stale) {
+      pl.stale = true;
+      stale_.push_back(v);
+    }
+  }
+
+  /// Voxel v's plane state as a refit per point would have left it (a stale fit is refreshed).
+  void freshPlane(std::uint32_t v, InsertResult& res) {
+    Payload* pl = payloads_[v].get();
+    if (voxels_[v].state != State::kCollecting || !pl || !pl->stale) return;
+    pl->stale = false;
+    updateVoxel(v, res);
+  }
+
+  /// Refreshes every stale fit of this insert, before it ends (an eviction within the insert
+  /// renumbers stale_ with the voxels).
+  void refitStale(InsertResult& res) {
+    for (const std::uint32_t v : stale_) freshPlane(v, res);
+    stale_.clear();
   }
 
   /// The face margin (VoxelMapSettings::face_margin_sigma): adds p, which landed in voxel v, to each
@@ -861,12 +914,14 @@ class VoxelMap {
       if (step == 0) continue;
       const std::uint32_t nv = table_.find(key.offset(a == 0 ? step : 0, a == 1 ? step : 0, a == 2 ? step : 0));
       if (nv == VoxelHashTable::kEmpty || voxels_[nv].state != State::kCollecting) continue;
+      freshPlane(nv, res);  // the planes read here are those a refit per point would give
       Payload& pl = *payloads_[nv];
+      if (!pl.has_plane) freshPlane(v, res);
       const Plane<Scalar>* ref = pl.has_plane ? &pl.plane : ownPlane(v);
       if (!ref || !(std::abs(ref->normal()(a)) >= min_cos)) continue;
       if (!pl.acc.add(p, cov)) continue;
       ++res.margin_shared;
-      updateVoxel(nv, res);
+      addedPoint(nv, res);
     }
   }
 
@@ -1138,6 +1193,7 @@ class VoxelMap {
   std::vector<std::unique_ptr<Payload>> payloads_;  // by voxel id: collecting voxels and fathers only
   PlaneForest forest_;
   std::vector<std::uint32_t> newly_converged_;
+  std::vector<std::uint32_t> stale_;  ///< voxels whose fit addedPoint deferred in this insert
   std::uint32_t stamp_ = 0;  // insert calls so far
 };
 
