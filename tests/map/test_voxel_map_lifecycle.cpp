@@ -66,6 +66,18 @@ void insertCloud(vmpp::VoxelMap<S>& map, const Cloud<S>& c, std::size_t batch = 
   }
 }
 
+/// The counts of two maps that should hold the same voxels (a copy, or the same points inserted
+/// another way).
+void checkSameStats(const vmpp::VoxelMapStats& a, const vmpp::VoxelMapStats& b) {
+  CHECK(a.voxels == b.voxels);
+  CHECK(a.collecting == b.collecting);
+  CHECK(a.planar_voxels == b.planar_voxels);
+  CHECK(a.converged == b.converged);
+  CHECK(a.fathers == b.fathers);
+  CHECK(a.kids == b.kids);
+  CHECK(a.points_held == b.points_held);
+}
+
 template <typename S>
 std::string saved(const vmpp::VoxelMap<S>& map) {
   std::ostringstream out(std::ios::binary);
@@ -97,12 +109,7 @@ TEMPLATE_TEST_CASE("save/load round trip gives identical query and match results
   CHECK(copy.checkInvariants().empty());
   CHECK(copy.settings().fusion == vmpp::FusionMode::kInformation);
   CHECK(copy.settings().face_margin_sigma == S(2.5));
-  const auto a = map.stats(), b = copy.stats();
-  CHECK(a.voxels == b.voxels);
-  CHECK(a.fathers == b.fathers);
-  CHECK(a.kids == b.kids);
-  CHECK(a.collecting == b.collecting);
-  CHECK(a.points_held == b.points_held);
+  checkSameStats(map.stats(), copy.stats());
 
   // Localisation: match against the loaded map without inserting; identical to the original.
   const vmpp::PointToPlaneMatcher<S> m1(map), m2(copy);
@@ -281,12 +288,9 @@ TEMPLATE_TEST_CASE("an insert leaves the map that a refit after every point give
   CHECK(sum_b.margin_shared == sum_s.margin_shared);
   CHECK(sum_b.reopened == sum_s.reopened);
   CHECK(sum_b.restarted_nonplanar == sum_s.restarted_nonplanar);
-  const auto sb = batched.stats(), ss = single.stats();
-  REQUIRE(sb.voxels == ss.voxels);
-  CHECK(sb.collecting == ss.collecting);
-  CHECK(sb.planar_voxels == ss.planar_voxels);
-  CHECK(sb.converged == ss.converged);
-  CHECK(sb.points_held == ss.points_held);
+  const auto sb = batched.stats();
+  checkSameStats(sb, single.stats());
+  REQUIRE(sb.voxels == single.stats().voxels);
   std::size_t differ = 0, planes = 0;
   for (std::uint32_t v = 0; v < sb.voxels; ++v) {
     const auto mb = batched.lookupVoxel(v), ms = single.lookupVoxel(v);
