@@ -12,6 +12,7 @@
 
 #include <vmpp/core/so3.hpp>
 #include <vmpp/residual/point_to_plane.hpp>
+#include <vmpp/residual/point_to_plane_parallel.hpp>
 
 namespace vmpp_examples {
 
@@ -26,7 +27,23 @@ struct AlignSettings {
   /// Stop when the update is below both.
   double converged_rotation_rad = 1e-5;
   double converged_translation_m = 1e-4;
+  /// Threads that match the points each iteration (vmpp::matchAllParallel); 1 matches on the
+  /// calling thread. The residuals, and so the result, are the same for any count.
+  unsigned threads = 1;
 };
+
+/// matchAll, on `threads` threads when more than one (same residuals in the same order). The
+/// per-thread buffers are kept by the calling thread between calls (thread_local), so that steady
+/// iterations allocate only the threads.
+template <typename Cloud>
+std::size_t matchAllWithThreads(const vmpp::PointToPlaneMatcher<double>& matcher, const Cloud& cloud_body,
+                                const Eigen::Isometry3d& T_world_body, const vmpp::PointNoiseModeld& noise,
+                                std::vector<vmpp::PointToPlaneResidual<double>>& out,
+                                const Eigen::Matrix<double, 6, 6>* cov_pose, unsigned threads) {
+  if (threads <= 1) return matcher.matchAll(cloud_body, T_world_body, noise, out, cov_pose);
+  thread_local std::vector<std::vector<vmpp::PointToPlaneResidual<double>>> per_thread;
+  return vmpp::matchAllParallel(matcher, cloud_body, T_world_body, noise, out, per_thread, threads, cov_pose);
+}
 
 struct AlignResult {
   Eigen::Isometry3d T_world_body = Eigen::Isometry3d::Identity();
@@ -75,7 +92,7 @@ AlignResult alignToMap(const vmpp::PointToPlaneMatcher<double>& matcher, const C
   res.covariance = prior;  // what is known of the pose until a step is solved
   for (int it = 0; it < s.max_iterations; ++it) {
     res.iterations = it + 1;
-    matcher.matchAll(cloud_body, res.T_world_body, noise, residuals, &cov_gate);
+    matchAllWithThreads(matcher, cloud_body, res.T_world_body, noise, residuals, &cov_gate, s.threads);
     res.residuals = residuals.size();
     if (residuals.size() < 6) return res;
     Eigen::Matrix<double, 6, 6> H;

@@ -25,8 +25,10 @@
 #include <chrono>
 #include <cmath>
 #include <cstddef>
+#include <exception>
 #include <memory>
 #include <stdexcept>
+#include <thread>
 #include <vector>
 
 #include <Eigen/Geometry>
@@ -76,9 +78,14 @@ struct LidarOdometrySettings {
   /// 3 cm) let the start wander and lose accuracy on the street and the forest.
   double continuity_rotation_sigma_rad = 0.0003;
   double continuity_translation_sigma_m = 0.001;
+  /// Threads (1–64): every alignment matches its points on this many (align.threads is set from
+  /// it), and insert() fills the coarse maps on a second thread while the fine map takes the scan
+  /// on the calling one. Poses, covariances and maps are the same for any count.
+  unsigned threads = 1;
 
   void validate() const {
     map.validate();
+    if (threads < 1 || threads > 64) throw std::invalid_argument("LidarOdometrySettings::threads must be in [1, 64]");
     for (const double v : coarse_voxels_m)
       if (!(v > map.voxel_size_m))
         throw std::invalid_argument("LidarOdometrySettings::coarse_voxels_m must all exceed the fine voxel size");
@@ -112,6 +119,7 @@ class LidarOdometry {
  public:
   explicit LidarOdometry(const LidarOdometrySettings& s = {}) : s_(s) {
     s_.validate();
+    s_.align.threads = s_.threads;
     fine_ = std::make_unique<vmpp::VoxelMapd>(s_.map);
     fine_matcher_ = std::make_unique<vmpp::PointToPlaneMatcher<double>>(*fine_);
     for (const double v : s_.coarse_voxels_m) {
@@ -193,10 +201,33 @@ class LidarOdometry {
   ScanResult insert(const std::vector<Eigen::Vector3d>& scan_body, ScanResult aligned) {
     if (aligned.aligned) fractions_.push_back(aligned.inlier_fraction);
     const auto t_insert = std::chrono::steady_clock::now();
-    const vmpp::InsertResult fine = fine_->insert(scan_body, aligned.T_world_body, noise_, aligned.covariance);
+    const auto insertCoarse = [&] {
+      for (auto& m : coarse_) m->insert(scan_body, aligned.T_world_body, noise_, aligned.covariance);
+    };
+    vmpp::InsertResult fine;
+    if (s_.threads > 1 && !coarse_.empty()) {  // the maps are independent; each thread writes one set
+      std::exception_ptr coarse_failed;
+      std::thread coarse([&] {
+        try {
+          insertCoarse();
+        } catch (...) {
+          coarse_failed = std::current_exception();
+        }
+      });
+      try {
+        fine = fine_->insert(scan_body, aligned.T_world_body, noise_, aligned.covariance);
+      } catch (...) {
+        coarse.join();
+        throw;
+      }
+      coarse.join();
+      if (coarse_failed) std::rethrow_exception(coarse_failed);
+    } else {
+      fine = fine_->insert(scan_body, aligned.T_world_body, noise_, aligned.covariance);
+      insertCoarse();
+    }
     aligned.reopened_voxels = fine.reopened;
     aligned.restarted_voxels = fine.restarted_nonplanar;
-    for (auto& m : coarse_) m->insert(scan_body, aligned.T_world_body, noise_, aligned.covariance);
     aligned.ms_insert = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t_insert).count();
     poses_.push_back(aligned.T_world_body);
     last_covariance_ = aligned.covariance;

@@ -243,7 +243,7 @@ inline SweepAlignResult alignSweepToMap(const vmpp::PointToPlaneMatcher<double>&
   for (int it = 0; it < a.max_iterations; ++it) {
     res.end.iterations = it + 1;
     placeInEnd(m);
-    matcher.matchAll(scan_end, m.end(), noise, residuals, &cov_gate);
+    matchAllWithThreads(matcher, scan_end, m.end(), noise, residuals, &cov_gate, a.threads);
     res.end.residuals = residuals.size();
     if (residuals.size() < 6) return res;
     Mat12 H = Mat12::Zero();

@@ -116,6 +116,10 @@ int main(int argc, char** argv) {
       ->capture_default_str();
   app.add_option("--fusion", fusion, "father fusion: exact, information or trace")
       ->check(CLI::IsMember({"exact", "information", "trace"}));
+  app.add_option("--threads", lo.threads,
+                 "threads for matching, and for filling the coarse maps beside the fine one (the results are the same for any count)")
+      ->check(CLI::Range(1u, 64u))
+      ->capture_default_str();
   app.add_flag("--verbose", verbose, "one diagnostic line per scan on stderr");
   CLI11_PARSE(app, argc, argv);
   if (kitti_dir.empty() && scene.empty()) {
@@ -295,7 +299,7 @@ int main(int argc, char** argv) {
        << ", \"ms_map_insert_median\": " << percentile(ms_insert, 0.5)
        << ", \"peak_rss_mb\": " << double(ru.ru_maxrss) / 1024.0 << ", \"fathers\": " << st.fathers
        << ", \"planar_voxels\": " << st.planar_voxels << ", \"unsure_scans\": " << unsure << ", \"retried_scans\": " << retried
-       << ", \"static_scans\": " << static_scans << ", \"change_detection\": " << map_settings.change_hits
+       << ", \"static_scans\": " << static_scans << ", \"threads\": " << lo.threads << ", \"change_detection\": " << map_settings.change_hits
        << ", \"reopened_voxels\": " << reopened << ", \"restarted_voxels\": " << restarted << ", \"merging\": " << (no_merging ? "false" : "true") << ", \"fusion\": \"" << fusion << "\"";
     if (sim) js << ", \"scene\": \"" << scene << "\", \"lidar\": \"" << lidar << "\", \"deskew\": \"" << deskew_mode << "\", \"deskew_passes\": " << deskew_passes;
     js << "}";

@@ -118,6 +118,31 @@ TEST_CASE("LidarOdometry: tracks a simulated street drive with constant velocity
   CHECK(odom.poses().size() == s.sparse.size());
 }
 
+TEST_CASE("LidarOdometry: two threads give the poses, covariances and maps of one", "[lidar_odometry][sim]") {
+  const Scans& s = streetScans(20);
+  vmpp_examples::LidarOdometrySettings two;
+  two.threads = 2;
+  vmpp_examples::LidarOdometry serial, threaded(two);
+  CHECK(threaded.settings().align.threads == 2);
+  serial.insert(s.dense[0], serial.align(s.dense[0]));
+  threaded.insert(s.dense[0], threaded.align(s.dense[0]));
+  for (std::size_t k = 1; k < s.sparse.size(); ++k) {
+    const auto a = serial.process(s.sparse[k]), b = threaded.process(s.sparse[k]);
+    INFO("scan " << k);
+    CHECK(a.T_world_body.matrix() == b.T_world_body.matrix());
+    CHECK(a.covariance == b.covariance);
+    CHECK(a.iterations == b.iterations);
+    CHECK(a.inlier_fraction == b.inlier_fraction);
+  }
+  const auto sa = serial.map().stats(), sb = threaded.map().stats();
+  CHECK(sa.voxels == sb.voxels);
+  CHECK(sa.fathers == sb.fathers);
+  CHECK(sa.planar_voxels == sb.planar_voxels);
+  vmpp_examples::LidarOdometrySettings bad;
+  bad.threads = 0;
+  CHECK_THROWS_WITH(vmpp_examples::LidarOdometry(bad), Catch::Contains("threads"));
+}
+
 TEST_CASE("LidarOdometry: a coarse level that pulls a good start off is overruled by the fine map", "[lidar_odometry][sim]") {
   // The corridor's first 4.5 s: 3 m wide and high, so a 2 m voxel spans wall, floor and ceiling.
   // Passing the first pillar (scan 32), the 2 m level once moved a pose that was right to the

@@ -189,6 +189,18 @@ TEST_CASE("alignSweepToMap: a corner sweep de-skewed by the wrong turn rate", "[
   REQUIRE(scan_end_reused.size() == sweep.size());
   CHECK(scan_end_reused == scan_end);
   CHECK(rotations.size() == sweep.size());
+
+  // Matching on three threads gives the same residuals in the same order, so the same result.
+  vmpp_examples::AlignSettings threaded = a;
+  threaded.threads = 3;
+  const vmpp_examples::SweepAlignResult par = vmpp_examples::alignSweepToMap(
+      matcher, sweep, noise, vmpp_examples::SweepMotion(T_begin, rigid.T_world_body), T_begin, cov_begin, threaded,
+      residuals, rotations, scan_end_reused);
+  CHECK(par.end.T_world_body.matrix() == ct.end.T_world_body.matrix());
+  CHECK(par.end.covariance == ct.end.covariance);
+  CHECK(par.end.iterations == ct.end.iterations);
+  CHECK(vmpp_examples::alignToMap(matcher, rigid_scan, noise, T_end, threaded).T_world_body.matrix() ==
+        rigid.T_world_body.matrix());
 }
 
 TEST_CASE("LidarOdometry::alignSweep: pass-through cases, settings, and a sweep solved on a street map", "[sweep_aligner][sim]") {
