@@ -7,6 +7,7 @@
 #include <cmath>
 #include <cstdint>
 #include <cstring>
+#include <initializer_list>
 #include <istream>
 #include <iterator>
 #include <ostream>
@@ -793,14 +794,13 @@ class VoxelMap {
     }
     for (const auto& [root, member] : links) forest_.unite(root, member);
     for (std::uint32_t v = 0; v < next; ++v) syncMatch(v);
-    std::size_t k = 0;
-    for (const std::uint32_t v : newly_converged_)
-      if (new_id[v] != VoxelHashTable::kEmpty) newly_converged_[k++] = new_id[v];
-    newly_converged_.resize(k);
-    k = 0;
-    for (const std::uint32_t v : stale_)
-      if (new_id[v] != VoxelHashTable::kEmpty) stale_[k++] = new_id[v];
-    stale_.resize(k);
+    // The insert's work lists follow their voxels to the new ids; evicted ones leave them.
+    for (std::vector<std::uint32_t>* ids : {&newly_converged_, &stale_}) {
+      std::size_t k = 0;
+      for (const std::uint32_t v : *ids)
+        if (new_id[v] != VoxelHashTable::kEmpty) (*ids)[k++] = new_id[v];
+      ids->resize(k);
+    }
     return res;
   }
 
