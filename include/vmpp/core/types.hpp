@@ -1,5 +1,6 @@
 // SPDX-License-Identifier: BSD-3-Clause
-// vmpp — scalar aliases, the main-axis type and small geometric helpers shared by every header.
+// vmpp — scalar aliases, the main-axis type, small geometric helpers and the VMPP_ALWAYS_INLINE
+// attribute, shared by every header.
 #pragma once
 
 #include <array>
@@ -8,6 +9,15 @@
 #include <limits>
 
 #include <Eigen/Core>
+
+/// Forces inlining of a small hot function where the compiler's heuristics would call it and the
+/// call itself is the cost (e.g. a small struct returned through the stack). Plain `inline` on
+/// compilers without the attribute.
+#if defined(__GNUC__) || defined(__clang__)
+#define VMPP_ALWAYS_INLINE inline __attribute__((always_inline))
+#else
+#define VMPP_ALWAYS_INLINE inline
+#endif
 
 namespace vmpp {
 

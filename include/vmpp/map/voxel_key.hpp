@@ -45,18 +45,23 @@ inline constexpr std::int32_t kMaxVoxelKeyComponent = 2147483646;
 /// size (−1.0 m with 0.5 m voxels is key −2; the reference code's truncate-then-decrement gives −3).
 /// Empty for non-finite coordinates or keys beyond ±kMaxVoxelKeyComponent.
 template <typename Scalar>
-std::optional<VoxelKey> voxelKeyOf(const Vec3<Scalar>& p_world, Scalar voxel_size_m) {
+VMPP_ALWAYS_INLINE std::optional<VoxelKey> voxelKeyOf(const Vec3<Scalar>& p_world, Scalar voxel_size_m) {
   // Plain scalars, no array of pointers into the key: the key stays in registers (an indexed
-  // write-through forces it to memory and costs a store-forwarding stall on every query).
+  // write-through forces it to memory and costs a store-forwarding stall on every query). Always
+  // inlined for the same reason: returned from a call, the optional goes through the stack as three
+  // 4-byte stores read back as two 8-byte loads, a store-forwarding stall in every caller (GCC 12:
+  // 11 % of vmpp_lo's time on balm_dev was that return).
   const double size = static_cast<double>(voxel_size_m);
   const double qx = static_cast<double>(p_world.x()) / size;
   const double qy = static_cast<double>(p_world.y()) / size;
   const double qz = static_cast<double>(p_world.z()) / size;
   // floor(q) ∈ [−lim, lim] ⟺ −lim ≤ q < lim + 1; false for NaN. Tested before any conversion, so
-  // every conversion below is in range.
+  // every conversion below is in range; one test of all three (no short-circuit), so that the three
+  // divisions overlap instead of waiting for each other's comparison.
   constexpr double lo = -static_cast<double>(kMaxVoxelKeyComponent);
   constexpr double hi = static_cast<double>(kMaxVoxelKeyComponent) + 1.0;
-  if (!(qx >= lo && qx < hi && qy >= lo && qy < hi && qz >= lo && qz < hi)) return std::nullopt;
+  const bool in_range = (qx >= lo) & (qx < hi) & (qy >= lo) & (qy < hi) & (qz >= lo) & (qz < hi);
+  if (!in_range) return std::nullopt;
   // floor as truncation minus one below a negative non-integer: equal to std::floor for every q in
   // range, and a few instructions where std::floor without SSE4.1 (no -march) is a long sequence.
   const auto floorToKey = [](double q) {
