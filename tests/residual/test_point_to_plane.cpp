@@ -208,13 +208,29 @@ TEST_CASE("batch and parallel matching equal per-point matching and reuse the bu
     ++j;
   }
   CHECK(j == batch.size());
+  // Parallel: the same residuals in the same order for any thread count, with the buffers kept
+  // from call to call (two poses, so that a call follows one that matched other points).
   std::vector<vmpp::PointToPlaneResidual<double>> par;
   std::vector<std::vector<vmpp::PointToPlaneResidual<double>>> scratch;
-  REQUIRE(vmpp::matchAllParallel(matcher, cloud, T, noise, par, scratch, 3) == n);
-  for (std::size_t i = 0; i < n; ++i) {
-    CHECK(par[i].point_index == batch[i].point_index);
-    CHECK(par[i].h == batch[i].h);
+  Eigen::Isometry3d T_other = T;
+  T_other.translation() += Eigen::Vector3d(0.7, -0.4, 0.01);
+  std::vector<vmpp::PointToPlaneResidual<double>> serial;
+  for (const unsigned threads : {3u, 2u, 7u}) {
+    for (const Eigen::Isometry3d& pose : {T, T_other}) {
+      const std::size_t expected = matcher.matchAll(cloud, pose, noise, serial);
+      REQUIRE(vmpp::matchAllParallel(matcher, cloud, pose, noise, par, scratch, threads) == expected);
+      REQUIRE(par.size() == expected);
+      for (std::size_t i = 0; i < expected; ++i) {
+        CHECK(par[i].point_index == serial[i].point_index);
+        CHECK(par[i].h == serial[i].h);
+        CHECK(par[i].variance == serial[i].variance);
+      }
+    }
   }
+  CHECK(serial.size() != n);  // the second pose matched a different set of points
+  const auto* par_data = par.data();
+  vmpp::matchAllParallel(matcher, cloud, T, noise, par, scratch, 7);
+  CHECK(par.data() == par_data);  // reserved to the cloud's size: no reallocation
   vmpp::ResidualSettings<double> bad;
   bad.gate_sigma = 0;
   CHECK_THROWS_WITH(Matcher(map, bad), Catch::Contains("gate_sigma"));

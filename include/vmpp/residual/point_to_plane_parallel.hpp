@@ -12,8 +12,9 @@
 namespace vmpp {
 
 /// matchAll split over `num_threads` threads (≥ 1) in contiguous chunks; `out` holds the same
-/// residuals in the same order as the serial matchAll. `scratch` keeps one buffer per thread
-/// between calls, so steady-state calls allocate only the threads themselves.
+/// residuals in the same order as the serial matchAll. `scratch` keeps one buffer per helper
+/// thread between calls (the calling thread matches straight into `out`), so steady-state calls
+/// allocate only the threads themselves.
 template <typename Scalar, typename Cloud>
 std::size_t matchAllParallel(const PointToPlaneMatcher<Scalar>& matcher, const Cloud& cloud_body,
                              const Eigen::Transform<Scalar, 3, Eigen::Isometry>& T_world_body,
@@ -31,10 +32,12 @@ std::size_t matchAllParallel(const PointToPlaneMatcher<Scalar>& matcher, const C
       matcher.matchRange(cloud_body, std::min(n, t * chunk), std::min(n, (t + 1) * chunk), T_world_body, noise,
                          scratch[t], cov_pose);
     });
-  matcher.matchRange(cloud_body, 0, std::min(n, chunk), T_world_body, noise, scratch[0], cov_pose);
+  // The calling thread's chunk is the first: it goes straight into `out`, and only the others are
+  // copied after it.
+  out.reserve(n);
+  matcher.matchRange(cloud_body, 0, std::min(n, chunk), T_world_body, noise, out, cov_pose);
   for (auto& th : pool) th.join();
-  out.clear();
-  for (std::size_t t = 0; t < threads; ++t) out.insert(out.end(), scratch[t].begin(), scratch[t].end());
+  for (std::size_t t = 1; t < threads; ++t) out.insert(out.end(), scratch[t].begin(), scratch[t].end());
   return out.size();
 }
 
