@@ -71,13 +71,9 @@ inline void huberNormalEquations(const std::vector<vmpp::PointToPlaneResidual<do
     const double spread2 = r.variance + (r.J_pose * cov_pose * r.J_pose.transpose())(0, 0);
     const double z = std::abs(r.h) / std::sqrt(spread2);
     const double w = (z <= huber_k ? 1.0 : huber_k / z) / r.variance;
-    // Lower half only (21 of 36 products), each entry (w·Jᵢ)·Jⱼ as Eigen's outer product forms it.
-    const Eigen::Matrix<double, 6, 1> wJ = w * r.J_pose.transpose();
-    for (int j = 0; j < 6; ++j)
-      for (int i = j; i < 6; ++i) H(i, j) += wJ(i) * r.J_pose(j);
-    g.noalias() += wJ * r.h;
+    H.noalias() += w * r.J_pose.transpose() * r.J_pose;
+    g.noalias() += w * r.J_pose.transpose() * r.h;
   }
-  H.triangularView<Eigen::StrictlyUpper>() = H.transpose();  // symmetric: the upper half mirrors the lower
 }
 
 /// Aligns `cloud_body` to the map from the initial guess T_world_body. `residuals` is the matcher's
