@@ -13,10 +13,10 @@ find_package(nanoflann REQUIRED)
 vmpp_add_benchmark(vmpp_bench_match bench_match.cpp)
 target_link_libraries(vmpp_bench_match PRIVATE nanoflann::nanoflann)
 
-# Continuous-time sweep alignment against the rigid one (the odometry example's headers and the
-# simulator: header-only, from examples/).
+# Continuous-time sweep alignment against the rigid one (the odometry example's vmpp_odometry
+# library and the simulator's headers, from examples/).
 vmpp_add_benchmark(vmpp_bench_sweep_align bench_sweep_align.cpp)
-target_include_directories(vmpp_bench_sweep_align PRIVATE ${PROJECT_SOURCE_DIR}/examples)
+target_link_libraries(vmpp_bench_sweep_align PRIVATE vmpp_odometry)
 
 if(NOT CMAKE_BUILD_TYPE STREQUAL "Release" AND NOT CMAKE_CONFIGURATION_TYPES)
   message(STATUS "vmpp: benchmarks are configured without CMAKE_BUILD_TYPE=Release; figures will not be representative")

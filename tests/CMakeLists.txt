@@ -46,6 +46,7 @@ vmpp_add_test(vmpp_test_examples examples/test_ply_reader.cpp examples/test_pcd_
               examples/test_ieskf.cpp examples/test_voxel_grid.cpp examples/test_lidar_odometry.cpp
               examples/test_sweep_aligner.cpp examples/test_registration_skew.cpp)
 target_include_directories(vmpp_test_examples PRIVATE ${PROJECT_SOURCE_DIR}/examples)
+target_link_libraries(vmpp_test_examples PRIVATE vmpp_odometry)
 file(MAKE_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR}/scratch)
 target_compile_definitions(vmpp_test_examples PRIVATE VMPP_TEST_SCRATCH_DIR="${CMAKE_CURRENT_BINARY_DIR}/scratch")
 
@@ -163,7 +164,7 @@ target_include_directories(vmpp_test_realdata PRIVATE ${CMAKE_CURRENT_SOURCE_DIR
 if(VMPP_UNITY_TESTS)
   set_target_properties(vmpp_test_realdata PROPERTIES UNITY_BUILD ON)
 endif()
-target_link_libraries(vmpp_test_realdata PRIVATE vmpp::vmpp Catch2::Catch2 Threads::Threads vmpp_project_warnings)
+target_link_libraries(vmpp_test_realdata PRIVATE vmpp::vmpp vmpp_odometry Catch2::Catch2 Threads::Threads vmpp_project_warnings)
 add_test(NAME realdata_registration_pair
          COMMAND vmpp_test_realdata ${VMPP_SHARED_DATA_DIR}/registration_pair "[registration]")
 add_executable(vmpp_test_realdata_lo $<TARGET_OBJECTS:vmpp_realdata_main> $<TARGET_OBJECTS:vmpp_catch_impl> realdata/test_vmpp_lo_balm.cpp)

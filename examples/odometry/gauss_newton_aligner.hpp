@@ -128,4 +128,13 @@ AlignResult alignToMap(const vmpp::PointToPlaneMatcher<double>& matcher, const C
   return alignToMap(matcher, cloud_body, noise, T_init, s, residuals);
 }
 
+// The odometry's cloud type is compiled once, in gauss_newton_aligner.cpp (the vmpp_odometry
+// library): GCC 12 spends about 24 s on this alignment in every file that instantiates it. Other
+// cloud types are instantiated where they are used.
+extern template AlignResult alignToMap(const vmpp::PointToPlaneMatcher<double>&, const std::vector<Eigen::Vector3d>&,
+                                       const vmpp::PointNoiseModeld&, const Eigen::Isometry3d&, const AlignSettings&,
+                                       std::vector<vmpp::PointToPlaneResidual<double>>&);
+extern template AlignResult alignToMap(const vmpp::PointToPlaneMatcher<double>&, const std::vector<Eigen::Vector3d>&,
+                                       const vmpp::PointNoiseModeld&, const Eigen::Isometry3d&, const AlignSettings&);
+
 }  // namespace vmpp_examples

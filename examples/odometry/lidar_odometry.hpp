@@ -19,6 +19,10 @@
 //
 // For sweeps whose points carry their times, alignSweep() then solves the sweep's start and end
 // poses with its points (sweep_aligner.hpp), so that the de-skew follows the motion found.
+//
+// The registration and the map update are compiled once, in lidar_odometry.cpp (the vmpp_odometry
+// library, with the aligners' sweep_aligner.cpp and gauss_newton_aligner.cpp): link that library,
+// or compile those three files with your own, to use this class.
 #pragma once
 
 #include <algorithm>
@@ -117,18 +121,7 @@ struct ScanResult {
 
 class LidarOdometry {
  public:
-  explicit LidarOdometry(const LidarOdometrySettings& s = {}) : s_(s) {
-    s_.validate();
-    s_.align.threads = s_.threads;
-    fine_ = std::make_unique<vmpp::VoxelMapd>(s_.map);
-    fine_matcher_ = std::make_unique<vmpp::PointToPlaneMatcher<double>>(*fine_);
-    for (const double v : s_.coarse_voxels_m) {
-      auto ms = s_.map;
-      ms.voxel_size_m = v;
-      coarse_.push_back(std::make_unique<vmpp::VoxelMapd>(ms));
-      coarse_matchers_.push_back(std::make_unique<vmpp::PointToPlaneMatcher<double>>(*coarse_.back()));
-    }
-  }
+  explicit LidarOdometry(const LidarOdometrySettings& s = {});
 
   /// Registers one body-frame scan (already down-sampled) and inserts it into the maps, predicting
   /// its pose by constant velocity (the motion between the last two scans). The first scan defines
@@ -147,22 +140,10 @@ class LidarOdometry {
   /// The registration half of process(): the pose, covariance and flags process() would give, with
   /// the maps and the trajectory left as they are. Call it again on a corrected scan (e.g. de-skewed
   /// with the motion it gave, as vmpp_lo does with per-point times), then insert() the scan to keep.
-  ScanResult align(const std::vector<Eigen::Vector3d>& scan_body) {
-    if (poses_.empty()) return alignFrom(scan_body, Eigen::Isometry3d::Identity(), Eigen::Isometry3d::Identity());
-    const Eigen::Isometry3d motion = lastMotion();
-    return alignFrom(scan_body, rigid(poses_.back() * motion), motion);
-  }
+  ScanResult align(const std::vector<Eigen::Vector3d>& scan_body);
 
   /// align() from the caller's prediction (see process()).
-  ScanResult align(const std::vector<Eigen::Vector3d>& scan_body, const Eigen::Isometry3d& T_world_body_predicted) {
-    const Eigen::Matrix3d R = T_world_body_predicted.linear();
-    if (!T_world_body_predicted.matrix().allFinite() ||
-        !(R.transpose() * R).isApprox(Eigen::Matrix3d::Identity(), 1e-6) || !(R.determinant() > 0))
-      throw std::invalid_argument("LidarOdometry: T_world_body_predicted is not a finite rigid transform");
-    const Eigen::Isometry3d motion =
-        poses_.empty() ? Eigen::Isometry3d::Identity() : Eigen::Isometry3d(poses_.back().inverse() * T_world_body_predicted);
-    return alignFrom(scan_body, T_world_body_predicted, motion);
-  }
+  ScanResult align(const std::vector<Eigen::Vector3d>& scan_body, const Eigen::Isometry3d& T_world_body_predicted);
 
   /// Continuous-time alignment of a sweep whose points carry their times (sweep_aligner.hpp), from
   /// `rigid` = align() of the same sweep de-skewed by some motion: the sweep's start and end are
@@ -173,66 +154,12 @@ class LidarOdometry {
   /// scan, an empty sweep and a `rigid` that is not an alignment are returned as they are, with
   /// scan_end the sweep's points as given (the caller's de-skew is then all there is).
   ScanResult alignSweep(const std::vector<SweepPoint>& sweep, const ScanResult& rigid,
-                        std::vector<Eigen::Vector3d>& scan_end) {
-    if (poses_.empty() || sweep.empty() || !rigid.aligned) {
-      scan_end.clear();
-      for (const SweepPoint& sp : sweep) scan_end.push_back(sp.p_body);
-      return rigid;
-    }
-    Eigen::Matrix<double, 6, 6> cov_begin = last_covariance_;
-    cov_begin.topLeftCorner<3, 3>().diagonal().array() += s_.continuity_rotation_sigma_rad * s_.continuity_rotation_sigma_rad;
-    cov_begin.bottomRightCorner<3, 3>().diagonal().array() +=
-        s_.continuity_translation_sigma_m * s_.continuity_translation_sigma_m;
-    const SweepAlignResult res = alignSweepToMap(*fine_matcher_, sweep, noise_, SweepMotion(poses_.back(), rigid.T_world_body),
-                                                 poses_.back(), cov_begin, fineSettings(1.0), residuals_, rotations_, scan_end);
-    ScanResult out = rigid;
-    out.T_world_body = res.end.T_world_body;
-    out.covariance = res.end.covariance;
-    out.inlier_fraction = double(res.end.residuals) / double(sweep.size());
-    out.iterations = res.end.iterations;
-    out.unsure = !res.end.converged || out.inlier_fraction < s_.unsure_inlier_fraction ||
-                 res.end.relative_min_information < s_.unsure_relative_information;
-    return out;
-  }
+                        std::vector<Eigen::Vector3d>& scan_end);
 
   /// The map half of process(): inserts scan_body at aligned.T_world_body with aligned.covariance
   /// and appends the pose to the trajectory; `aligned` comes from align() for this scan (or from the
   /// caller's own estimate). Returns it with ms_insert set.
-  ScanResult insert(const std::vector<Eigen::Vector3d>& scan_body, ScanResult aligned) {
-    if (aligned.aligned) fractions_.push_back(aligned.inlier_fraction);
-    const auto t_insert = std::chrono::steady_clock::now();
-    const auto insertCoarse = [&] {
-      for (auto& m : coarse_) m->insert(scan_body, aligned.T_world_body, noise_, aligned.covariance);
-    };
-    vmpp::InsertResult fine;
-    if (s_.threads > 1 && !coarse_.empty()) {  // the maps are independent; each thread writes one set
-      std::exception_ptr coarse_failed;
-      std::thread coarse([&] {
-        try {
-          insertCoarse();
-        } catch (...) {
-          coarse_failed = std::current_exception();
-        }
-      });
-      try {
-        fine = fine_->insert(scan_body, aligned.T_world_body, noise_, aligned.covariance);
-      } catch (...) {
-        coarse.join();
-        throw;
-      }
-      coarse.join();
-      if (coarse_failed) std::rethrow_exception(coarse_failed);
-    } else {
-      fine = fine_->insert(scan_body, aligned.T_world_body, noise_, aligned.covariance);
-      insertCoarse();
-    }
-    aligned.reopened_voxels = fine.reopened;
-    aligned.restarted_voxels = fine.restarted_nonplanar;
-    aligned.ms_insert = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t_insert).count();
-    poses_.push_back(aligned.T_world_body);
-    last_covariance_ = aligned.covariance;
-    return aligned;
-  }
+  ScanResult insert(const std::vector<Eigen::Vector3d>& scan_body, ScanResult aligned);
 
   /// Motion between the last two poses, T_world_prev⁻¹·T_world_last (identity before the second
   /// scan): what constant velocity predicts for the next scan.
@@ -248,40 +175,7 @@ class LidarOdometry {
  private:
   /// align() from a predicted pose and the motion since the last pose it implies.
   ScanResult alignFrom(const std::vector<Eigen::Vector3d>& scan_body, const Eigen::Isometry3d& T_world_body_predicted,
-                       const Eigen::Isometry3d& motion) {
-    ScanResult out;
-    if (poses_.empty()) {
-      // The first scan's pose is exact: it defines the map (zero covariance).
-      out.T_world_body = T_world_body_predicted;
-    } else if (!scan_body.empty()) {
-      const Eigen::Isometry3d last = poses_.back();
-      sparse_.clear();
-      for (std::size_t k = 0; k < scan_body.size(); k += s_.coarse_stride) sparse_.push_back(scan_body[k]);
-
-      AlignResult res = coarseToFine(scan_body, T_world_body_predicted, 1.0);
-      double frac = double(res.residuals) / double(scan_body.size());
-      if (!res.converged || (!fractions_.empty() && frac < s_.retry_inlier_ratio * median(fractions_))) {
-        out.retried = true;
-        for (const Eigen::Isometry3d& seed : {last, rigid(last * motion * motion)}) {
-          AlignResult r = coarseToFine(scan_body, seed, 2.0);
-          if (r.converged && r.residuals > res.residuals) res = r;
-        }
-        frac = double(res.residuals) / double(scan_body.size());
-      }
-      out.aligned = true;
-      out.T_world_body = res.T_world_body;
-      out.covariance = res.covariance;
-      out.inlier_fraction = frac;
-      out.iterations = res.iterations;
-      out.unsure = !res.converged || frac < s_.unsure_inlier_fraction ||
-                   res.relative_min_information < s_.unsure_relative_information;
-    } else {  // empty scan: keep the prediction, flag it
-      out.T_world_body = T_world_body_predicted;
-      out.unsure = true;
-      out.inlier_fraction = 0.0;
-    }
-    return out;
-  }
+                       const Eigen::Isometry3d& motion);
 
   /// T with its rotation made orthonormal again. Products of poses drift from SO(3) by rounding,
   /// and while scans fail to align (nothing re-orthonormalises them) the constant-velocity
@@ -315,31 +209,7 @@ class LidarOdometry {
     return fine;
   }
 
-  AlignResult coarseToFine(const std::vector<Eigen::Vector3d>& scan, const Eigen::Isometry3d& T_start, double widen) {
-    Eigen::Isometry3d T = T_start;
-    AlignSettings a = s_.align;
-    a.max_iterations = std::min(s_.align.max_iterations, s_.coarse_iterations);
-    a.converged_rotation_rad = 100 * s_.align.converged_rotation_rad;
-    a.converged_translation_m = 100 * s_.align.converged_translation_m;
-    const std::size_t L = coarse_matchers_.size();
-    for (std::size_t l = 0; l < L; ++l) {
-      const double f = widen * double(std::size_t{1} << (L - l));
-      a.prior_rotation_sigma_rad = s_.align.prior_rotation_sigma_rad * f;
-      a.prior_translation_sigma_m = s_.align.prior_translation_sigma_m * f;
-      // A level whose last normal equations were degenerate moved the pose on nothing (a coarse
-      // voxel can hold two surfaces where a fine one holds one, and then hardly any coarse voxel
-      // has a plane): keep the pose it started from. The test is the one that flags a scan unsure.
-      const AlignResult level = alignToMap(*coarse_matchers_[l], sparse_, noise_, T, a, residuals_);
-      if (level.residuals >= 6 && level.relative_min_information >= s_.unsure_relative_information)
-        T = level.T_world_body;
-    }
-    // Coarse voxels can also pull a good start off: in a 3 m wide corridor a 2 m voxel spans wall,
-    // floor and ceiling, its plane is a blend, and the 2 m level moved a pose that was right to the
-    // centimetre by 0.9 m and 8°. The fine map is the judge: if it explains fewer points at the
-    // coarse result than at the start, the fine level starts from the start.
-    if (L > 0 && fineSupport(T) < fineSupport(T_start)) T = T_start;
-    return alignToMap(*fine_matcher_, scan, noise_, T, fineSettings(widen), residuals_);
-  }
+  AlignResult coarseToFine(const std::vector<Eigen::Vector3d>& scan, const Eigen::Isometry3d& T_start, double widen);
 
   LidarOdometrySettings s_;
   vmpp::PointNoiseModeld noise_;

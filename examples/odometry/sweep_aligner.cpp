@@ -1,0 +1,126 @@
+// vmpp examples — the continuous-time sweep alignment (declared and documented in sweep_aligner.hpp),
+// compiled once into the vmpp_odometry library.
+#include "odometry/sweep_aligner.hpp"
+
+namespace vmpp_examples {
+
+SweepAlignResult alignSweepToMap(const vmpp::PointToPlaneMatcher<double>& matcher,
+                                 const std::vector<SweepPoint>& sweep, const vmpp::PointNoiseModeld& noise,
+                                 const SweepMotion& start, const Eigen::Isometry3d& T_world_begin_prior,
+                                 const Eigen::Matrix<double, 6, 6>& cov_begin_prior, const AlignSettings& a,
+                                 std::vector<vmpp::PointToPlaneResidual<double>>& residuals,
+                                 std::vector<SweepPointRotation>& rotations,
+                                 std::vector<Eigen::Vector3d>& scan_end) {
+  using Mat6 = Eigen::Matrix<double, 6, 6>;
+  using Mat12 = Eigen::Matrix<double, 12, 12>;
+  using Vec12 = Eigen::Matrix<double, 12, 1>;
+  const Eigen::LDLT<Mat6> prior_ldlt(cov_begin_prior);
+  if (prior_ldlt.info() != Eigen::Success || !cov_begin_prior.allFinite())
+    throw std::invalid_argument("alignSweepToMap: cov_begin_prior is not a finite positive definite covariance");
+  const Mat6 info_begin = prior_ldlt.solve(Mat6::Identity());
+
+  SweepMotion m = start;
+  // Each point's Exp(sφ) and J_r(sφ), computed once per iteration where the point is placed and
+  // used again by its residual's Jacobian.
+  rotations.resize(sweep.size());
+  const auto placeInEnd = [&](const SweepMotion& mo) {
+    scan_end.resize(sweep.size());
+    const Eigen::Matrix3d R_b = mo.begin().linear(), R_eT = mo.end().linear().transpose();
+    const Eigen::Vector3d t_b = mo.begin().translation(), t_e = mo.end().translation();
+    for (std::size_t j = 0; j < sweep.size(); ++j) {
+      const double sj = sweep[j].s;
+      so3ExpAndRightJacobian(sj * mo.phi(), rotations[j].E, rotations[j].Jr);
+      const Eigen::Vector3d p_world = R_b * (rotations[j].E * sweep[j].p_body) + (1.0 - sj) * t_b + sj * t_e;
+      scan_end[j] = R_eT * (p_world - t_e);
+    }
+  };
+  SweepAlignResult res;
+  res.end.T_world_body = m.end();
+  res.T_world_begin = m.begin();
+  Mat6 prior = Mat6::Zero();
+  prior.topLeftCorner<3, 3>().diagonal().setConstant(a.prior_rotation_sigma_rad * a.prior_rotation_sigma_rad);
+  prior.bottomRightCorner<3, 3>().diagonal().setConstant(a.prior_translation_sigma_m * a.prior_translation_sigma_m);
+  Mat6 cov_gate = prior;
+  res.end.covariance = prior;
+  Vec12 last_delta = Vec12::Zero();
+  for (int it = 0; it < a.max_iterations; ++it) {
+    res.end.iterations = it + 1;
+    placeInEnd(m);
+    matchAllWithThreads(matcher, scan_end, m.end(), noise, residuals, &cov_gate, a.threads);
+    res.end.residuals = residuals.size();
+    if (residuals.size() < 6) return res;
+    Mat12 H = Mat12::Zero();
+    Vec12 g = Vec12::Zero();
+    for (const auto& r : residuals) {
+      const SweepPoint& sp = sweep[r.point_index];
+      const double spread2 = r.variance + (r.J_pose * cov_gate * r.J_pose.transpose())(0, 0);
+      const double z = std::abs(r.h) / std::sqrt(spread2);
+      const double w = (z <= a.huber_k ? 1.0 : a.huber_k / z) / r.variance;
+      const SweepPointRotation& at = rotations[r.point_index];
+      const Eigen::Matrix<double, 1, 12> J = m.residualJacobian(r.normal_world, sp.p_body, sp.s, at.E, at.Jr);
+      // Lower half of H += w·JᵀJ (78 of its 144 products; Eigen's rankUpdate for this fixed size
+      // goes through its general product path).
+      for (int i = 0; i < 12; ++i) {
+        const double wJi = w * J(i);
+        for (int k = 0; k <= i; ++k) H(i, k) += wJi * J(k);
+      }
+      g.noalias() += w * J.transpose() * r.h;
+    }
+    const Mat12 H_full = H.selfadjointView<Eigen::Lower>();  // the updates filled the lower half
+    H = H_full;
+    // Continuity: r_c = [Log(R_priorᵀ R_b); t_b − t_prior], ∂r_c/∂δθ_b = J_r⁻¹(Log(…)), ∂r_c/∂δt_b = I.
+    Eigen::Matrix<double, 6, 1> r_c;
+    r_c.head<3>() = so3Log(T_world_begin_prior.linear().transpose() * m.begin().linear());
+    r_c.tail<3>() = m.begin().translation() - T_world_begin_prior.translation();
+    Mat6 J_c = Mat6::Identity();
+    J_c.topLeftCorner<3, 3>() = vmpp::so3RightJacobian<double>(r_c.head<3>()).inverse();
+    H.topLeftCorner<6, 6>() += J_c.transpose() * info_begin * J_c;
+    g.head<6>() += J_c.transpose() * info_begin * r_c;
+
+    const Eigen::LDLT<Mat12> ldlt(H);
+    Vec12 delta = -ldlt.solve(g);
+    if (!delta.allFinite()) return res;
+    // Re-matching can alternate between two associations of equal merit (a point on the border of
+    // two voxels' planes): the step then flips sign from one iteration to the next and never falls
+    // below the thresholds. Measured on the simulated corridor: a 2-cycle of 2·10⁻⁵ rad steps.
+    // A small step that undoes the last one ends the iterations halfway between the two.
+    const bool small = delta.segment<3>(6).norm() < 10 * a.converged_rotation_rad &&
+                       delta.segment<3>(9).norm() < 10 * a.converged_translation_m;
+    const bool flipped = it > 0 && (delta + last_delta).norm() < 0.1 * delta.norm();
+    if (small && flipped) delta *= 0.5;
+    last_delta = delta;
+    m = m.updated(delta);
+    res.end.T_world_body = m.end();
+    res.T_world_begin = m.begin();
+    const Mat12 cov = ldlt.solve(Mat12::Identity());
+    res.end.covariance = cov.bottomRightCorner<6, 6>();
+    const Eigen::SelfAdjointEigenSolver<Mat6> es(res.end.covariance, Eigen::EigenvaluesOnly);
+    // The end's information is the inverse of its marginal covariance.
+    res.end.relative_min_information = es.eigenvalues()(0) / es.eigenvalues()(5);
+    prior *= 0.25;  // σ halves
+    cov_gate = prior + res.end.covariance;
+    const bool below = delta.segment<3>(6).norm() < a.converged_rotation_rad &&
+                       delta.segment<3>(9).norm() < a.converged_translation_m &&
+                       delta.segment<3>(0).norm() < a.converged_rotation_rad &&
+                       delta.segment<3>(3).norm() < a.converged_translation_m;
+    if (below || (small && flipped)) {
+      res.end.converged = true;
+      break;
+    }
+  }
+  placeInEnd(m);
+  return res;
+}
+
+SweepAlignResult alignSweepToMap(const vmpp::PointToPlaneMatcher<double>& matcher,
+                                 const std::vector<SweepPoint>& sweep, const vmpp::PointNoiseModeld& noise,
+                                 const SweepMotion& start, const Eigen::Isometry3d& T_world_begin_prior,
+                                 const Eigen::Matrix<double, 6, 6>& cov_begin_prior, const AlignSettings& a,
+                                 std::vector<vmpp::PointToPlaneResidual<double>>& residuals,
+                                 std::vector<Eigen::Vector3d>& scan_end) {
+  std::vector<SweepPointRotation> rotations;
+  return alignSweepToMap(matcher, sweep, noise, start, T_world_begin_prior, cov_begin_prior, a, residuals, rotations,
+                         scan_end);
+}
+
+}  // namespace vmpp_examples
