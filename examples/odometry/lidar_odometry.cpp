@@ -2,6 +2,13 @@
 // lidar_odometry.hpp), compiled once into the vmpp_odometry library.
 #include "odometry/lidar_odometry.hpp"
 
+#include <algorithm>
+#include <chrono>
+#include <exception>
+#include <memory>
+#include <thread>
+#include <vector>
+
 namespace vmpp_examples {
 
 LidarOdometry::LidarOdometry(const LidarOdometrySettings& s) : s_(s) {
