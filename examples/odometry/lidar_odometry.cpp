@@ -60,7 +60,8 @@ ScanResult LidarOdometry::alignSweep(const std::vector<SweepPoint>& sweep, const
   out.inlier_fraction = double(res.end.residuals) / double(sweep.size());
   out.iterations = res.end.iterations;
   out.unsure = !res.end.converged || out.inlier_fraction < s_.unsure_inlier_fraction ||
-               res.end.relative_min_information < s_.unsure_relative_information;
+               res.end.relative_min_information < s_.unsure_relative_information ||
+               (out.retried && lowInlierFraction(out.inlier_fraction));
   return out;
 }
 
@@ -113,7 +114,7 @@ ScanResult LidarOdometry::alignFrom(const std::vector<Eigen::Vector3d>& scan_bod
 
     AlignResult res = coarseToFine(scan_body, T_world_body_predicted, 1.0);
     double frac = double(res.residuals) / double(scan_body.size());
-    if (!res.converged || (!fractions_.empty() && frac < s_.retry_inlier_ratio * median(fractions_))) {
+    if (!res.converged || lowInlierFraction(frac)) {
       out.retried = true;
       for (const Eigen::Isometry3d& seed : {last, rigid(last * motion * motion)}) {
         AlignResult r = coarseToFine(scan_body, seed, 2.0);
@@ -127,7 +128,8 @@ ScanResult LidarOdometry::alignFrom(const std::vector<Eigen::Vector3d>& scan_bod
     out.inlier_fraction = frac;
     out.iterations = res.iterations;
     out.unsure = !res.converged || frac < s_.unsure_inlier_fraction ||
-                 res.relative_min_information < s_.unsure_relative_information;
+                 res.relative_min_information < s_.unsure_relative_information ||
+                 (out.retried && lowInlierFraction(frac));
   } else {  // empty scan: keep the prediction, flag it
     out.T_world_body = T_world_body_predicted;
     out.unsure = true;

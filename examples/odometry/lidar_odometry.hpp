@@ -67,9 +67,11 @@ struct LidarOdometrySettings {
   /// The prior sigma at coarse level l (of L) is the fine prior times 2^(L−l).
   /// The fine level after coarse levels starts from this fraction of the prior sigma.
   double fine_prior_scale = 0.5;
-  /// Re-initialise when the inlier fraction is below this fraction of the median so far.
+  /// Re-initialise when the inlier fraction is below this fraction of the median so far. A scan
+  /// whose re-initialisation leaves it there is reported unsure: none of the three starts found a
+  /// pose at which the map explains the scan as well as it explained the scans before.
   double retry_inlier_ratio = 0.8;
-  /// A scan is reported unsure below this inlier fraction or this relative minimum information.
+  /// A scan is also reported unsure below this inlier fraction or this relative minimum information.
   double unsure_inlier_fraction = 0.2;
   double unsure_relative_information = 1e-4;
   /// alignSweep(): the continuity prior ties the sweep's start to the previous pose with that pose's
@@ -187,6 +189,12 @@ class LidarOdometry {
   static double median(std::vector<double> v) {
     std::nth_element(v.begin(), v.begin() + static_cast<std::ptrdiff_t>(v.size() / 2), v.end());
     return v[v.size() / 2];
+  }
+
+  /// Below retry_inlier_ratio · the median inlier fraction so far: what triggers a retry, and, for a
+  /// scan that was retried, what leaves it unsure.
+  bool lowInlierFraction(double fraction) const {
+    return !fractions_.empty() && fraction < s_.retry_inlier_ratio * median(fractions_);
   }
 
   /// Points of sparse_ that the fine map explains at T within the residual gate of their own noise

@@ -242,6 +242,50 @@ TEST_CASE("LidarOdometry: an empty scan keeps the prediction and is flagged", "[
   CHECK(odom.poses().size() == 4);
 }
 
+// A scan of which the map can explain only part, wherever it is placed (here every other point moved
+// 200 m off, into no voxel): its inlier fraction falls below retry_inlier_ratio of the median, the two
+// re-initialisation seeds do not raise it, and the scan is reported unsure, although each flag of its
+// own (convergence, inlier fraction above unsure_inlier_fraction, information) is fine. The pose of
+// the points that do match is still right; the flag says the evidence is weak, not that it is wrong.
+TEST_CASE("LidarOdometry: a scan whose re-initialisation leaves its inlier fraction low is unsure", "[lidar_odometry][sim]") {
+  const Scans& s = streetScans(6);
+  vmpp_examples::LidarOdometrySettings settings;
+  vmpp_examples::LidarOdometry odom(settings);
+  odom.insert(s.dense[0], odom.align(s.dense[0]));
+  double fraction_sum = 0;
+  for (std::size_t k = 1; k < 5; ++k) {
+    const auto r = odom.process(s.sparse[k]);
+    CHECK_FALSE(r.unsure);
+    CHECK_FALSE(r.retried);
+    fraction_sum += r.inlier_fraction;
+  }
+  std::vector<Eigen::Vector3d> half = s.sparse[5];
+  for (std::size_t j = 0; j < half.size(); j += 2) half[j].x() += 200.0;
+  const auto r = odom.align(half);
+  INFO("inlier fraction " << r.inlier_fraction << ", mean of the scans before " << fraction_sum / 4);
+  CHECK(r.aligned);
+  CHECK(r.retried);
+  CHECK(r.unsure);
+  CHECK(r.inlier_fraction > settings.unsure_inlier_fraction);
+  CHECK(r.inlier_fraction < settings.retry_inlier_ratio * fraction_sum / 4);
+  const Eigen::Isometry3d E = (s.T_world_lidar[0].inverse() * s.T_world_lidar[5]).inverse() * r.T_world_body;
+  CHECK(E.translation().norm() < 0.03);
+  CHECK(angleDeg(E.linear()) < 0.08);
+  // The whole scan: no retry, nothing unsure.
+  const auto whole = odom.align(s.sparse[5]);
+  CHECK_FALSE(whole.retried);
+  CHECK_FALSE(whole.unsure);
+  // Without the retry (a ratio low enough not to trigger it) the same half scan is not flagged.
+  vmpp_examples::LidarOdometrySettings no_retry = settings;
+  no_retry.retry_inlier_ratio = 0.3;
+  vmpp_examples::LidarOdometry lenient(no_retry);
+  lenient.insert(s.dense[0], lenient.align(s.dense[0]));
+  for (std::size_t k = 1; k < 5; ++k) lenient.process(s.sparse[k]);
+  const auto l = lenient.align(half);
+  CHECK_FALSE(l.retried);
+  CHECK_FALSE(l.unsure);
+}
+
 TEST_CASE("LidarOdometry: a scan that matches nothing reports the prior, not an information it lacks", "[lidar_odometry]") {
   // The map: a floor patch; the scan: points 200 m away, in no voxel of the map.
   std::vector<Eigen::Vector3d> floor, far;
