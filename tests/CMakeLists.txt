@@ -93,8 +93,9 @@ set_tests_properties(vmpp_lo_sim_corridor PROPERTIES PASS_REGULAR_EXPRESSION
 # none). Both are scans whose alignment ends at the 30-iteration limit: 129, the sweep in which the
 # rate steps, 1.5° off and still creeping; 135, 0.14° off, where one residual of 2379 entering and
 # leaving drives a 2-cycle of 0.009° steps, just above the size at which the sweep alignment ends
-# such a cycle (sweep_aligner.hpp). With --deskew passes (re-de-skew by the motion
-# found, align again) 0.0584 m and 5 unsure. The bound is ATE < 0.015 m, at most two scans unsure.
+# such a cycle (sweep_aligner.hpp). With --deskew passes (re-de-skew by the motion found, align
+# again) 0.0584 m and 21 unsure (5 before a retried scan whose inlier fraction stays low was
+# reported unsure). The bound is ATE < 0.015 m, at most two scans unsure.
 add_test(NAME vmpp_lo_sim_corridor_corner COMMAND vmpp_lo --scene corridor --duration 20)
 set_tests_properties(vmpp_lo_sim_corridor_corner PROPERTIES PASS_REGULAR_EXPRESSION
                      "\"scans\": 200, \"ate_rmse_m\": 0\\.(00|01[0-4])[0-9]*,.*\"unsure_scans\": [0-2],")
@@ -107,9 +108,9 @@ set_tests_properties(vmpp_lo_sim_forest_rosette_static_start PROPERTIES PASS_REG
 # The first 90 s of the `dynamic` scene (two corridor laps; panels close 0.2 m in front of the
 # walls at 30 s; 900 of its 1263 scans, through the first lap's slips at the start's corner),
 # defaults: measured ATE 0.137 m (a 0.21 m step in the sweep in which the panels slide, README),
-# 8 scans unsure; without change detection (--change-detection 0) it is lost, 1.26 m (the whole
-# scene: 0.130 and 2.2 m). The bound, ATE < 0.2 m, fails for a lost run and for a regression of
-# half the measured error.
+# 11 scans unsure (301-303 among them: retried, their inlier fraction still low); without change
+# detection (--change-detection 0) it is lost, 1.26 m (the whole scene: 0.130 and 2.2 m). The
+# bound, ATE < 0.2 m, fails for a lost run and for a regression of half the measured error.
 add_test(NAME vmpp_lo_sim_dynamic COMMAND vmpp_lo --scene dynamic --duration 90)
 set_tests_properties(vmpp_lo_sim_dynamic PROPERTIES PASS_REGULAR_EXPRESSION
                      "\"scans\": 900, \"ate_rmse_m\": 0\\.(0|1)[0-9]*,.*\"change_detection\": 5,")

@@ -110,7 +110,13 @@ struct ScanResult {
   double inlier_fraction = 1.0;  ///< residuals kept at the last fine iteration / points
   int iterations = 0;            ///< fine-level iterations of the kept result
   bool retried = false;
+  /// The alignment is doubtful: alignment_failed, or the scan was retried and its inlier fraction
+  /// is still below retry_inlier_ratio × the median so far.
   bool unsure = false;
+  /// The alignment itself failed: no convergence, an inlier fraction under unsure_inlier_fraction,
+  /// or a degenerate information matrix (or an empty scan). A motion found without it is worth
+  /// de-skewing by even when the scan's support is low, as vmpp_lo's de-skew passes do.
+  bool alignment_failed = false;
   bool aligned = false;  ///< the pose comes from alignment (not the first scan's, not an empty scan's prediction)
   double ms_insert = 0.0;  ///< wall time of inserting the scan into the maps (fine and coarse)
   /// Change detection in the fine map at this scan's insert (VoxelMapSettings::change_hits):

@@ -232,8 +232,9 @@ int main(int argc, char** argv) {
         r = odom.alignSweep(sweep, r, scan_end);
         scan = std::move(scan_end);
       }
-      // Only a motion the alignment is sure of is worth de-skewing by.
-      for (int pass = 1; deskew && !continuous && r.aligned && !r.unsure && pass < deskew_passes; ++pass) {
+      // Only a motion the alignment found is worth de-skewing by (a low inlier fraction alone, as a
+      // skewed sweep has before its passes, does not stop them).
+      for (int pass = 1; deskew && !continuous && r.aligned && !r.alignment_failed && pass < deskew_passes; ++pass) {
         motion = poses.back().inverse() * r.T_world_body;
         const double before = ms_down.back();
         scan = prepare(&motion);

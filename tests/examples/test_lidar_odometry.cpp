@@ -235,6 +235,7 @@ TEST_CASE("LidarOdometry: an empty scan keeps the prediction and is flagged", "[
   const Eigen::Isometry3d expected = odom.poses()[2] * (odom.poses()[1].inverse() * odom.poses()[2]);
   const auto r = odom.process({});
   CHECK(r.unsure);
+  CHECK(r.alignment_failed);
   CHECK_FALSE(r.aligned);
   CHECK(r.inlier_fraction == 0.0);
   CHECK(r.T_world_body.isApprox(expected, 1e-12));
@@ -266,6 +267,7 @@ TEST_CASE("LidarOdometry: a scan whose re-initialisation leaves its inlier fract
   CHECK(r.aligned);
   CHECK(r.retried);
   CHECK(r.unsure);
+  CHECK_FALSE(r.alignment_failed);
   CHECK(r.inlier_fraction > settings.unsure_inlier_fraction);
   CHECK(r.inlier_fraction < settings.retry_inlier_ratio * fraction_sum / 4);
   const Eigen::Isometry3d E = (s.T_world_lidar[0].inverse() * s.T_world_lidar[5]).inverse() * r.T_world_body;
