@@ -59,9 +59,7 @@ ScanResult LidarOdometry::alignSweep(const std::vector<SweepPoint>& sweep, const
   out.covariance = res.end.covariance;
   out.inlier_fraction = double(res.end.residuals) / double(sweep.size());
   out.iterations = res.end.iterations;
-  out.alignment_failed = !res.end.converged || out.inlier_fraction < s_.unsure_inlier_fraction ||
-                         res.end.relative_min_information < s_.unsure_relative_information;
-  out.unsure = out.alignment_failed || (out.retried && lowInlierFraction(out.inlier_fraction));
+  setDoubtFlags(out, res.end.converged, res.end.relative_min_information);
   return out;
 }
 
@@ -127,9 +125,7 @@ ScanResult LidarOdometry::alignFrom(const std::vector<Eigen::Vector3d>& scan_bod
     out.covariance = res.covariance;
     out.inlier_fraction = frac;
     out.iterations = res.iterations;
-    out.alignment_failed = !res.converged || frac < s_.unsure_inlier_fraction ||
-                           res.relative_min_information < s_.unsure_relative_information;
-    out.unsure = out.alignment_failed || (out.retried && lowInlierFraction(frac));
+    setDoubtFlags(out, res.converged, res.relative_min_information);
   } else {  // empty scan: keep the prediction, flag it
     out.T_world_body = T_world_body_predicted;
     out.unsure = out.alignment_failed = true;

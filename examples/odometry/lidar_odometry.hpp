@@ -203,6 +203,13 @@ class LidarOdometry {
     return !fractions_.empty() && fraction < s_.retry_inlier_ratio * median(fractions_);
   }
 
+  /// alignment_failed and unsure of an alignment result whose inlier_fraction and retried are set.
+  void setDoubtFlags(ScanResult& out, bool converged, double relative_min_information) const {
+    out.alignment_failed = !converged || out.inlier_fraction < s_.unsure_inlier_fraction ||
+                           relative_min_information < s_.unsure_relative_information;
+    out.unsure = out.alignment_failed || (out.retried && lowInlierFraction(out.inlier_fraction));
+  }
+
   /// Points of sparse_ that the fine map explains at T within the residual gate of their own noise
   /// (no pose uncertainty): how well a candidate start pose fits, before any step is taken.
   std::size_t fineSupport(const Eigen::Isometry3d& T) {
