@@ -23,21 +23,21 @@ std::size_t matchAllParallel(const PointToPlaneMatcher<Scalar>& matcher, const C
                              const Mat6<Scalar>* cov_pose = nullptr) {
   const std::size_t n = PointCloudTraits<Cloud>::size(cloud_body);
   const std::size_t threads = std::max<std::size_t>(1, std::min<std::size_t>(num_threads, n / 256 + 1));
-  if (scratch.size() < threads) scratch.resize(threads);
+  if (scratch.size() < threads - 1) scratch.resize(threads - 1);  // helper t writes scratch[t - 1]
   const std::size_t chunk = (n + threads - 1) / threads;
   std::vector<std::thread> pool;
   pool.reserve(threads - 1);
   for (std::size_t t = 1; t < threads; ++t)
     pool.emplace_back([&, t] {
       matcher.matchRange(cloud_body, std::min(n, t * chunk), std::min(n, (t + 1) * chunk), T_world_body, noise,
-                         scratch[t], cov_pose);
+                         scratch[t - 1], cov_pose);
     });
   // The calling thread's chunk is the first: it goes straight into `out`, and only the others are
   // copied after it.
   out.reserve(n);
   matcher.matchRange(cloud_body, 0, std::min(n, chunk), T_world_body, noise, out, cov_pose);
   for (auto& th : pool) th.join();
-  for (std::size_t t = 1; t < threads; ++t) out.insert(out.end(), scratch[t].begin(), scratch[t].end());
+  for (std::size_t t = 0; t + 1 < threads; ++t) out.insert(out.end(), scratch[t].begin(), scratch[t].end());
   return out.size();
 }
 
