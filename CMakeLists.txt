@@ -41,8 +41,12 @@ file(GLOB_RECURSE VMPP_PUBLIC_HEADERS CONFIGURE_DEPENDS "${PROJECT_SOURCE_DIR}/i
 
 if(VMPP_HEADER_CHECK)
   # One translation unit per public header, each including only that header.
+  # vmpp/explicit_instantiation.hpp is the exception: its check is tests/header_check/instantiate.cpp,
+  # which includes it first (a second file of its own would compile both map instances again).
   set(_vmpp_header_check_sources)
-  foreach(_hdr IN LISTS VMPP_PUBLIC_HEADERS)
+  set(_vmpp_checked_headers ${VMPP_PUBLIC_HEADERS})
+  list(FILTER _vmpp_checked_headers EXCLUDE REGEX "/explicit_instantiation\\.hpp$")
+  foreach(_hdr IN LISTS _vmpp_checked_headers)
     file(RELATIVE_PATH _rel "${PROJECT_SOURCE_DIR}/include" "${_hdr}")
     string(REPLACE "/" "__" _stem "${_rel}")
     set(_tu "${PROJECT_BINARY_DIR}/header_check/${_stem}.cpp")
@@ -57,7 +61,7 @@ if(VMPP_HEADER_CHECK)
     endif()
     list(APPEND _vmpp_header_check_sources "${_tu}")
   endforeach()
-  add_library(vmpp_header_check OBJECT ${_vmpp_header_check_sources} tests/header_check/instantiate.cpp)
+  add_library(vmpp_header_check OBJECT ${_vmpp_header_check_sources})
   target_link_libraries(vmpp_header_check PRIVATE vmpp::vmpp vmpp_project_warnings)
   if(CMAKE_CXX_COMPILER_ID MATCHES "GNU|Clang")
     target_compile_options(vmpp_header_check PRIVATE -Werror)
@@ -72,6 +76,22 @@ endif()
 if(VMPP_FUZZ)
   add_subdirectory(tests/fuzz)
   return()
+endif()
+
+if(VMPP_BUILD_EXAMPLES OR VMPP_BUILD_TESTS OR VMPP_BUILD_BENCHMARKS)
+  # Every class template of the library instantiated explicitly for float and double (the header
+  # check's instantiation file). Linking it defines VMPP_EXTERN_TEMPLATES, so the odometry library
+  # and applications, the Ceres example, the sweep benchmark and the example, Ceres and real-data
+  # tests compile VoxelMap's insert path here once instead of in each of their files
+  # (vmpp/explicit_instantiation.hpp). The library's own unit tests, the map and matching
+  # benchmarks, the minimal example, the README snippet and the consumer tests use the plain
+  # header-only form.
+  add_library(vmpp_explicit_instances STATIC tests/header_check/instantiate.cpp)
+  target_link_libraries(vmpp_explicit_instances PUBLIC vmpp::vmpp PRIVATE vmpp_project_warnings)
+  target_compile_definitions(vmpp_explicit_instances PUBLIC VMPP_EXTERN_TEMPLATES)
+  if(VMPP_HEADER_CHECK AND CMAKE_CXX_COMPILER_ID MATCHES "GNU|Clang")
+    target_compile_options(vmpp_explicit_instances PRIVATE -Werror)
+  endif()
 endif()
 
 if(VMPP_BUILD_EXAMPLES OR VMPP_BUILD_TESTS)

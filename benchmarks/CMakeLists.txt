@@ -1,5 +1,8 @@
 find_package(benchmark REQUIRED)
 
+# The map and matching benchmarks measure the plain header-only build, the one a program gets by
+# default (not VMPP_EXTERN_TEMPLATES: with it GCC 12 compiles bench_match.cpp in 38 instead of 79 s,
+# but it also inlines differently around the benchmarked calls).
 function(vmpp_add_benchmark name)
   add_executable(${name} ${ARGN})
   target_link_libraries(${name} PRIVATE vmpp::vmpp benchmark::benchmark vmpp_project_warnings)

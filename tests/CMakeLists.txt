@@ -54,7 +54,7 @@ if(VMPP_HAVE_CERES)
   find_package(Ceres REQUIRED)  # imported targets are directory-scoped
   vmpp_add_test(vmpp_test_ceres examples/test_ceres_cost.cpp)
   target_include_directories(vmpp_test_ceres PRIVATE ${PROJECT_SOURCE_DIR}/examples)
-  target_link_libraries(vmpp_test_ceres PRIVATE Ceres::ceres)
+  target_link_libraries(vmpp_test_ceres PRIVATE vmpp_explicit_instances Ceres::ceres)
   add_test(NAME example_ceres_registration COMMAND vmpp_ceres_registration)
 endif()
 

@@ -6,7 +6,7 @@
 find_package(Threads REQUIRED)
 add_library(vmpp_odometry STATIC lidar_odometry.cpp sweep_aligner.cpp gauss_newton_aligner.cpp)
 target_include_directories(vmpp_odometry PUBLIC ${PROJECT_SOURCE_DIR}/examples)
-target_link_libraries(vmpp_odometry PUBLIC vmpp::vmpp Threads::Threads PRIVATE vmpp_project_warnings)
+target_link_libraries(vmpp_odometry PUBLIC vmpp_explicit_instances Threads::Threads PRIVATE vmpp_project_warnings)
 
 # Odometry applications (CLI11 from Debian's libcli11-dev).
 find_package(CLI11 REQUIRED)

@@ -1,7 +1,9 @@
 // Explicit instantiation of every class template of the library for float and double, compiled with
-// -Wall -Wextra -Wpedantic -Wconversion -Werror as part of vmpp_header_check: parsing a header alone
-// does not compile a template's members, this does.
-#include <vmpp/vmpp.hpp>
+// -Wall -Wextra -Wpedantic -Wconversion -Wshadow (and -Werror with VMPP_HEADER_CHECK): parsing a
+// header alone does not compile a template's members, this does. It is also the one file of the
+// build's own programs (examples, benchmarks, example tests; target vmpp_explicit_instances) that
+// compiles VoxelMap<float> and VoxelMap<double>: see vmpp/explicit_instantiation.hpp.
+#include <vmpp/explicit_instantiation.hpp>
 #include <vmpp/residual/point_to_plane_parallel.hpp>
 
 namespace vmpp {
@@ -23,8 +25,6 @@ template Vec3<float> VoxelKey::centre(float) const;
 template Vec3<double> VoxelKey::centre(double) const;
 template struct VoxelMapSettings<float>;
 template struct VoxelMapSettings<double>;
-template class VoxelMap<float>;
-template class VoxelMap<double>;
 template struct ResidualSettings<float>;
 template struct ResidualSettings<double>;
 template class PointToPlaneMatcher<float>;

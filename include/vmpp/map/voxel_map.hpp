@@ -804,62 +804,11 @@ class VoxelMap {
     return res;
   }
 
-  void finishInsert(InsertResult& res) {
-    refitStale(res);
-    res.newly_converged = newly_converged_.size();
-    if (settings_.merging) mergeNewlyConverged(res);
-  }
-
-  void insertOne(const Vector3& p, const Matrix3& cov, InsertResult& res) {
-    if (!p.allFinite() || !cov.allFinite()) {
-      ++res.rejected_invalid;
-      return;
-    }
-    const auto key = voxelKeyOf<Scalar>(p, settings_.voxel_size_m);
-    if (!key) {
-      ++res.rejected_range;
-      return;
-    }
-    std::uint32_t v = table_.find(*key);
-    if (v == VoxelHashTable::kEmpty) {
-      if (settings_.max_voxels > 0 && voxels_.size() >= settings_.max_voxels) {
-        const auto batch = static_cast<std::size_t>(std::ceil(settings_.eviction_fraction * double(settings_.max_voxels)));
-        const EvictionResult ev = evictLeastRecentlyHit(batch);
-        res.evicted_voxels += ev.evicted_voxels;
-      }
-      v = static_cast<std::uint32_t>(voxels_.size());
-      Voxel vx;
-      vx.key = *key;
-      vx.last_hit = stamp_;
-      auto payload = std::make_unique<Payload>(key->template centre<Scalar>(settings_.voxel_size_m));
-      // Validate before creating the voxel so that a rejected point leaves no empty voxel behind.
-      if (!payload->acc.add(p, cov)) {
-        ++res.rejected_invalid;
-        return;
-      }
-      payloads_.push_back(std::move(payload));
-      voxels_.push_back(vx);
-      forest_.makeNode();  // node ids equal voxel ids
-      table_.insert(*key, v);
-      syncMatch(v);
-    } else {
-      Voxel& vx = voxels_[v];
-      vx.last_hit = stamp_;
-      if (vx.state != State::kCollecting) {
-        ++res.accepted;  // a frozen voxel ignores further points (paper §III-C-2)
-        if (settings_.change_hits > 0 && vx.state == State::kConverged && observeChange(v, p, cov)) ++res.reopened;
-        if (settings_.face_margin_sigma > Scalar(0)) shareAcrossFaces(v, *key, p, cov, res);
-        return;
-      }
-      if (!payloads_[v]->acc.add(p, cov)) {
-        ++res.rejected_invalid;
-        return;
-      }
-    }
-    ++res.accepted;
-    addedPoint(v, res);
-    if (settings_.face_margin_sigma > Scalar(0)) shareAcrossFaces(v, *key, p, cov, res);
-  }
+  // The insert path's two entry points are defined after the class, out of line, so that a program
+  // built with VMPP_EXTERN_TEMPLATES compiles them (and everything they call) once, in the file
+  // that includes vmpp/explicit_instantiation.hpp, instead of in every file that inserts.
+  void finishInsert(InsertResult& res);
+  void insertOne(const Vector3& p, const Matrix3& cov, InsertResult& res);
 
   /// A point went into collecting voxel v. The fit is a function of the accumulated moments alone,
   /// so between the first fit and convergence it is refreshed once per insert (refitStale) or when
@@ -1197,7 +1146,73 @@ class VoxelMap {
   std::uint32_t stamp_ = 0;  // insert calls so far
 };
 
+template <typename Scalar>
+void VoxelMap<Scalar>::finishInsert(InsertResult& res) {
+  refitStale(res);
+  res.newly_converged = newly_converged_.size();
+  if (settings_.merging) mergeNewlyConverged(res);
+}
+
+template <typename Scalar>
+void VoxelMap<Scalar>::insertOne(const Vector3& p, const Matrix3& cov, InsertResult& res) {
+  if (!p.allFinite() || !cov.allFinite()) {
+    ++res.rejected_invalid;
+    return;
+  }
+  const auto key = voxelKeyOf<Scalar>(p, settings_.voxel_size_m);
+  if (!key) {
+    ++res.rejected_range;
+    return;
+  }
+  std::uint32_t v = table_.find(*key);
+  if (v == VoxelHashTable::kEmpty) {
+    if (settings_.max_voxels > 0 && voxels_.size() >= settings_.max_voxels) {
+      const auto batch = static_cast<std::size_t>(std::ceil(settings_.eviction_fraction * double(settings_.max_voxels)));
+      const EvictionResult ev = evictLeastRecentlyHit(batch);
+      res.evicted_voxels += ev.evicted_voxels;
+    }
+    v = static_cast<std::uint32_t>(voxels_.size());
+    Voxel vx;
+    vx.key = *key;
+    vx.last_hit = stamp_;
+    auto payload = std::make_unique<Payload>(key->template centre<Scalar>(settings_.voxel_size_m));
+    // Validate before creating the voxel so that a rejected point leaves no empty voxel behind.
+    if (!payload->acc.add(p, cov)) {
+      ++res.rejected_invalid;
+      return;
+    }
+    payloads_.push_back(std::move(payload));
+    voxels_.push_back(vx);
+    forest_.makeNode();  // node ids equal voxel ids
+    table_.insert(*key, v);
+    syncMatch(v);
+  } else {
+    Voxel& vx = voxels_[v];
+    vx.last_hit = stamp_;
+    if (vx.state != State::kCollecting) {
+      ++res.accepted;  // a frozen voxel ignores further points (paper §III-C-2)
+      if (settings_.change_hits > 0 && vx.state == State::kConverged && observeChange(v, p, cov)) ++res.reopened;
+      if (settings_.face_margin_sigma > Scalar(0)) shareAcrossFaces(v, *key, p, cov, res);
+      return;
+    }
+    if (!payloads_[v]->acc.add(p, cov)) {
+      ++res.rejected_invalid;
+      return;
+    }
+  }
+  ++res.accepted;
+  addedPoint(v, res);
+  if (settings_.face_margin_sigma > Scalar(0)) shareAcrossFaces(v, *key, p, cov, res);
+}
+
 using VoxelMapf = VoxelMap<float>;
 using VoxelMapd = VoxelMap<double>;
+
+#if defined(VMPP_EXTERN_TEMPLATES)
+// Compiled once, by the file that includes vmpp/explicit_instantiation.hpp (see there): the other
+// files of the program instantiate only VoxelMap's inline members, not the insert path.
+extern template class VoxelMap<float>;
+extern template class VoxelMap<double>;
+#endif
 
 }  // namespace vmpp
