@@ -4,8 +4,8 @@ execute_process(COMMAND "${CMAKE_COMMAND}" --install "${BUILD_DIR}" --prefix "${
 if(NOT rc EQUAL 0)
   message(FATAL_ERROR "cmake --install failed (${rc})")
 endif()
-foreach(f include/vmpp/vmpp.hpp share/cmake/vmpp/vmppConfig.cmake share/cmake/vmpp/vmppConfigVersion.cmake
-          share/cmake/vmpp/vmppTargets.cmake)
+foreach(f include/vmpp/vmpp.hpp include/vmpp/explicit_instantiation.hpp share/cmake/vmpp/vmppConfig.cmake
+          share/cmake/vmpp/vmppConfigVersion.cmake share/cmake/vmpp/vmppTargets.cmake)
   if(NOT EXISTS "${PREFIX}/${f}")
     message(FATAL_ERROR "installed tree lacks ${f}")
   endif()

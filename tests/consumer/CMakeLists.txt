@@ -21,7 +21,7 @@ if(NOT TARGET vmpp::vmpp)
   message(FATAL_ERROR "vmpp::vmpp was not defined")
 endif()
 # As a subproject vmpp must not add its tests, examples or header checks.
-foreach(t vmpp_header_check vmpp_minimal vmpp_test_unit)
+foreach(t vmpp_header_check vmpp_explicit_instances vmpp_minimal vmpp_test_unit)
   if(TARGET ${t})
     message(FATAL_ERROR "vmpp added its own target ${t} as a subproject")
   endif()
