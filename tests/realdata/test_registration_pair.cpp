@@ -132,10 +132,10 @@ TEST_CASE("registration_pair: parts of the source scan disagree by more than 0.1
     CHECK(r.back().converged);
   }
   const double deg = 180.0 / 3.14159265358979323846;
-  const auto apartDeg = [&](int a, int b) {
+  const auto apartDeg = [&](std::size_t a, std::size_t b) {
     return Eigen::AngleAxisd(r[a].T_world_body.linear().transpose() * r[b].T_world_body.linear()).angle() * deg;
   };
-  const auto sigmaDeg = [&](int a) { return std::sqrt(r[a].covariance.topLeftCorner<3, 3>().trace()) * deg; };
+  const auto sigmaDeg = [&](std::size_t a) { return std::sqrt(r[a].covariance.topLeftCorner<3, 3>().trace()) * deg; };
   const double halves = apartDeg(0, 1), beams = apartDeg(2, 3);
   WARN("registration_pair parts: time halves " << halves << " deg apart (formal sigma " << sigmaDeg(0) << ", "
                                                << sigmaDeg(1) << "), lower/upper beams " << beams << " deg apart ("
