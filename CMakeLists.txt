@@ -78,7 +78,7 @@ if(VMPP_FUZZ)
   return()
 endif()
 
-if(VMPP_BUILD_EXAMPLES OR VMPP_BUILD_TESTS OR VMPP_BUILD_BENCHMARKS)
+if(VMPP_HEADER_CHECK OR VMPP_BUILD_EXAMPLES OR VMPP_BUILD_TESTS OR VMPP_BUILD_BENCHMARKS)
   # Every class template of the library instantiated explicitly for float and double (the header
   # check's instantiation file). Linking it defines VMPP_EXTERN_TEMPLATES, so the odometry library
   # and applications, the Ceres example, the sweep benchmark and the example, Ceres and real-data

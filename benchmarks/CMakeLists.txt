@@ -17,9 +17,13 @@ vmpp_add_benchmark(vmpp_bench_match bench_match.cpp)
 target_link_libraries(vmpp_bench_match PRIVATE nanoflann::nanoflann)
 
 # Continuous-time sweep alignment against the rigid one (the odometry example's vmpp_odometry
-# library and the simulator's headers, from examples/).
-vmpp_add_benchmark(vmpp_bench_sweep_align bench_sweep_align.cpp)
-target_link_libraries(vmpp_bench_sweep_align PRIVATE vmpp_odometry)
+# library and the simulator's headers, from examples/: only when the examples or tests are built).
+if(TARGET vmpp_odometry)
+  vmpp_add_benchmark(vmpp_bench_sweep_align bench_sweep_align.cpp)
+  target_link_libraries(vmpp_bench_sweep_align PRIVATE vmpp_odometry)
+else()
+  message(STATUS "vmpp: examples and tests are off, so the sweep-alignment benchmark is not built")
+endif()
 
 if(NOT CMAKE_BUILD_TYPE STREQUAL "Release" AND NOT CMAKE_CONFIGURATION_TYPES)
   message(STATUS "vmpp: benchmarks are configured without CMAKE_BUILD_TYPE=Release; figures will not be representative")
