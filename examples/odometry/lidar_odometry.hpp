@@ -15,7 +15,8 @@
 // alignment ends with a low inlier fraction or without converging. Then the scan is aligned again from
 // two further seeds — no motion and doubled motion — with doubled prior uncertainty, and the result
 // with most inliers is kept. The scan is reported as retried, and as unsure when the result is still
-// poor (few inliers, no convergence, or a degenerate information matrix).
+// poor (few inliers, no convergence, or a degenerate information matrix), or when the pose leaves
+// constant velocity by more than a body can accelerate in one scan period (a slip).
 //
 // For sweeps whose points carry their times, alignSweep() then solves the sweep's start and end
 // poses with its points (sweep_aligner.hpp), so that the de-skew follows the motion found.
@@ -74,6 +75,19 @@ struct LidarOdometrySettings {
   /// A scan is also reported unsure below this inlier fraction or this relative minimum information.
   double unsure_inlier_fraction = 0.2;
   double unsure_relative_information = 1e-4;
+  /// Motion plausibility. An aligned pose that leaves the constant-velocity extrapolation of the last
+  /// two poses by more than a body accelerating at max_acceleration_mps2 (or max_angular_acceleration_radps2)
+  /// for one scan_period_s can reach, 0.5·a·T² (0.5·α·T²), is reported unsure (ScanResult::
+  /// implausible_motion): either this pose or the last one is off. Both bounds are physical, not fitted
+  /// to a dataset: 40 m/s² (about 4 g) and 100 rad/s² are beyond what a car, a ground robot, a walking
+  /// person or a multicopter sustains over a scan; at 10 Hz they allow 0.2 m and 29° off constant
+  /// velocity, at 2 Hz 5 m and 716° (no test). scan_period_s is the time between consecutive scans;
+  /// 0 for either bound turns that test off. The test needs two earlier poses; it does not change any
+  /// pose. Measured on the simulator (README, "vmpp_lo on the simulator"): the slips of `dynamic` are
+  /// 0.23–2.9 m off constant velocity, the good steps of every scene at most 0.13 m and 7.7°.
+  double scan_period_s = 0.1;
+  double max_acceleration_mps2 = 40.0;
+  double max_angular_acceleration_radps2 = 100.0;
   /// alignSweep(): the continuity prior ties the sweep's start to the previous pose with that pose's
   /// covariance plus these (1σ). H⁻¹ of a converged alignment (micrometres) is far tighter than its
   /// real error against the map; these are of that error's size (about 1 mm and 0.02° on the
@@ -97,6 +111,13 @@ struct LidarOdometrySettings {
     if (coarse_stride == 0) throw std::invalid_argument("LidarOdometrySettings::coarse_stride must be >= 1");
     if (coarse_iterations < 1) throw std::invalid_argument("LidarOdometrySettings::coarse_iterations must be >= 1");
     if (!(fine_prior_scale > 0.0)) throw std::invalid_argument("LidarOdometrySettings::fine_prior_scale must be > 0");
+    if (!(scan_period_s > 0.0) || !std::isfinite(scan_period_s))
+      throw std::invalid_argument("LidarOdometrySettings::scan_period_s must be finite and > 0");
+    if (!(max_acceleration_mps2 >= 0.0) || !std::isfinite(max_acceleration_mps2))
+      throw std::invalid_argument("LidarOdometrySettings::max_acceleration_mps2 must be finite and >= 0 (0: no test)");
+    if (!(max_angular_acceleration_radps2 >= 0.0) || !std::isfinite(max_angular_acceleration_radps2))
+      throw std::invalid_argument(
+          "LidarOdometrySettings::max_angular_acceleration_radps2 must be finite and >= 0 (0: no test)");
     if (!(continuity_rotation_sigma_rad > 0.0) || !std::isfinite(continuity_rotation_sigma_rad))
       throw std::invalid_argument("LidarOdometrySettings::continuity_rotation_sigma_rad must be finite and > 0");
     if (!(continuity_translation_sigma_m > 0.0) || !std::isfinite(continuity_translation_sigma_m))
@@ -110,9 +131,12 @@ struct ScanResult {
   double inlier_fraction = 1.0;  ///< residuals kept at the last fine iteration / points
   int iterations = 0;            ///< fine-level iterations of the kept result
   bool retried = false;
-  /// The alignment is doubtful: alignment_failed, or the scan was retried and its inlier fraction
-  /// is still below retry_inlier_ratio × the median so far.
+  /// The alignment is doubtful: alignment_failed, implausible_motion, or the scan was retried and its
+  /// inlier fraction is still below retry_inlier_ratio × the median so far.
   bool unsure = false;
+  /// The pose is further from the constant-velocity extrapolation of the last two poses than the
+  /// settings' accelerations allow in one scan period (LidarOdometrySettings::max_acceleration_mps2).
+  bool implausible_motion = false;
   /// The alignment itself failed: no convergence, an inlier fraction under unsure_inlier_fraction,
   /// or a degenerate information matrix (or an empty scan). A motion found without it is worth
   /// de-skewing by even when the scan's support is low, as vmpp_lo's de-skew passes do.
@@ -203,11 +227,25 @@ class LidarOdometry {
     return !fractions_.empty() && fraction < s_.retry_inlier_ratio * median(fractions_);
   }
 
-  /// alignment_failed and unsure of an alignment result whose inlier_fraction and retried are set.
+  /// alignment_failed, implausible_motion and unsure of an alignment result whose T_world_body,
+  /// inlier_fraction and retried are set.
   void setDoubtFlags(ScanResult& out, bool converged, double relative_min_information) const {
     out.alignment_failed = !converged || out.inlier_fraction < s_.unsure_inlier_fraction ||
                            relative_min_information < s_.unsure_relative_information;
-    out.unsure = out.alignment_failed || (out.retried && lowInlierFraction(out.inlier_fraction));
+    out.implausible_motion = implausibleMotion(out.T_world_body);
+    out.unsure = out.alignment_failed || out.implausible_motion ||
+                 (out.retried && lowInlierFraction(out.inlier_fraction));
+  }
+
+  /// T_world_body leaves the constant-velocity extrapolation of the last two poses by more than
+  /// 0.5·a·T² in position or 0.5·α·T² in rotation (the settings' bounds; see scan_period_s).
+  bool implausibleMotion(const Eigen::Isometry3d& T_world_body) const {
+    if (poses_.size() < 2) return false;
+    const Eigen::Isometry3d off = rigid(poses_.back() * lastMotion()).inverse() * T_world_body;
+    const double half_T2 = 0.5 * s_.scan_period_s * s_.scan_period_s;
+    return (s_.max_acceleration_mps2 > 0 && off.translation().norm() > s_.max_acceleration_mps2 * half_T2) ||
+           (s_.max_angular_acceleration_radps2 > 0 &&
+            Eigen::AngleAxisd(off.linear()).angle() > s_.max_angular_acceleration_radps2 * half_T2);
   }
 
   /// Points of sparse_ that the fine map explains at T within the residual gate of their own noise

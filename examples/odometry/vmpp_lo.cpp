@@ -120,6 +120,20 @@ int main(int argc, char** argv) {
                  "threads for matching, and for filling the coarse maps beside the fine one (the results are the same for any count)")
       ->check(CLI::Range(1u, 64u))
       ->capture_default_str();
+  double scan_period_s = 0;
+  app.add_option("--scan-period", scan_period_s,
+                 "time between scans for the motion plausibility test, s (default: the median step of DIR/times.txt, "
+                 "the simulator's sweep, or 0.1)")
+      ->check(CLI::PositiveNumber);
+  app.add_option("--max-acceleration", lo.max_acceleration_mps2,
+                 "a pose further off constant velocity than this acceleration reaches in one scan period is unsure, "
+                 "m/s^2 (0: no test)")
+      ->check(CLI::NonNegativeNumber)
+      ->capture_default_str();
+  app.add_option("--max-angular-acceleration", lo.max_angular_acceleration_radps2,
+                 "the same for the rotation, rad/s^2 (0: no test)")
+      ->check(CLI::NonNegativeNumber)
+      ->capture_default_str();
   app.add_flag("--verbose", verbose, "one diagnostic line per scan on stderr");
   CLI11_PARSE(app, argc, argv);
   if (kitti_dir.empty() && scene.empty()) {
@@ -152,10 +166,24 @@ int main(int argc, char** argv) {
       throw std::invalid_argument(std::string(plot_path.empty() ? "--reference-out" : "--plot") +
                                   " needs reference poses: give --poses, or put poses.txt in " + kitti_dir);
     if (single_resolution) lo.coarse_voxels_m.clear();
+    // The scan period of the motion plausibility test: given, or what the data says.
+    if (scan_period_s > 0) {
+      lo.scan_period_s = scan_period_s;
+    } else if (sim) {
+      lo.scan_period_s = ss.scan_period_s;
+    } else if (seq.times.size() >= 2) {
+      std::vector<double> steps;
+      for (std::size_t i = 1; i < seq.times.size(); ++i) steps.push_back(seq.times[i] - seq.times[i - 1]);
+      const double median_step = percentile(steps, 0.5);
+      if (!(median_step > 0))
+        throw std::invalid_argument(kitti_dir + "/times.txt: the times do not increase (median step " +
+                                    std::to_string(median_step) + " s)");
+      lo.scan_period_s = median_step;
+    }
     vmpp_examples::LidarOdometry odom(lo);
     std::vector<Eigen::Isometry3d> est, ref = seq.poses;
     std::vector<double> times = seq.times, ms_scan, ms_load, ms_down, ms_register, ms_align, ms_insert;
-    std::size_t unsure = 0, retried = 0, static_scans = 0, reopened = 0, restarted = 0;
+    std::size_t unsure = 0, retried = 0, implausible = 0, static_scans = 0, reopened = 0, restarted = 0;
     Eigen::Isometry3d T_first_lidar = Eigen::Isometry3d::Identity();  // simulated: the world is the first sweep's end
     // Error of the estimate T of scan i against the reference, both taken relative to their first pose.
     const auto errorAgainstReference = [&](std::size_t i, const Eigen::Isometry3d& T) -> Eigen::Isometry3d {
@@ -247,12 +275,14 @@ int main(int argc, char** argv) {
       ms_align.push_back(ms_register.back() - r.ms_insert);
       unsure += r.unsure ? 1 : 0;
       retried += r.retried ? 1 : 0;
+      implausible += r.implausible_motion ? 1 : 0;
       reopened += r.reopened_voxels;
       restarted += r.restarted_voxels;
       const Eigen::Isometry3d& T = r.T_world_body;
       if (verbose) {
-        std::fprintf(stderr, "\nscan %zu: %zu points, inliers %.3f, %d iterations%s%s", i, scan.size(),
-                     r.inlier_fraction, r.iterations, r.retried ? ", retried" : "", r.unsure ? ", UNSURE" : "");
+        std::fprintf(stderr, "\nscan %zu: %zu points, inliers %.3f, %d iterations%s%s%s", i, scan.size(),
+                     r.inlier_fraction, r.iterations, r.retried ? ", retried" : "", r.unsure ? ", UNSURE" : "",
+                     r.implausible_motion ? ", implausible motion" : "");
         // Largest standard deviation of the pose, and with a reference the error so far.
         const Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> cov_t(r.covariance.bottomRightCorner<3, 3>());
         std::fprintf(stderr, ", sigma_t_max %.3f m", std::sqrt(std::max(0.0, cov_t.eigenvalues()(2))));
@@ -300,6 +330,7 @@ int main(int argc, char** argv) {
        << ", \"ms_map_insert_median\": " << percentile(ms_insert, 0.5)
        << ", \"peak_rss_mb\": " << double(ru.ru_maxrss) / 1024.0 << ", \"fathers\": " << st.fathers
        << ", \"planar_voxels\": " << st.planar_voxels << ", \"unsure_scans\": " << unsure << ", \"retried_scans\": " << retried
+       << ", \"implausible_motion_scans\": " << implausible << ", \"scan_period_s\": " << lo.scan_period_s
        << ", \"static_scans\": " << static_scans << ", \"threads\": " << lo.threads << ", \"change_detection\": " << map_settings.change_hits
        << ", \"reopened_voxels\": " << reopened << ", \"restarted_voxels\": " << restarted << ", \"merging\": " << (no_merging ? "false" : "true") << ", \"fusion\": \"" << fusion << "\"";
     if (sim) js << ", \"scene\": \"" << scene << "\", \"lidar\": \"" << lidar << "\", \"deskew\": \"" << deskew_mode << "\", \"deskew_passes\": " << deskew_passes;

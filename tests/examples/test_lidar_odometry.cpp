@@ -326,3 +326,81 @@ TEST_CASE("LidarOdometry: a scan that matches nothing reports the prior, not an 
   CHECK((R.transpose() * R - Eigen::Matrix3d::Identity()).norm() < 1e-12);
   CHECK_NOTHROW(odom.align(far, odom.poses().back()));
 }
+
+namespace {
+
+/// Scan k of `s` as a LiDAR displaced by `jump` (in its own frame) from the true pose would see it:
+/// the same world points, expressed in the frame T_true · jump.
+std::vector<Eigen::Vector3d> seenAfterJump(const Scans& s, std::size_t k, const Eigen::Isometry3d& jump) {
+  std::vector<Eigen::Vector3d> out;
+  for (const Eigen::Vector3d& p : s.sparse[k]) out.push_back(jump.inverse() * p);
+  return out;
+}
+
+Eigen::Isometry3d jumpBy(const Eigen::Vector3d& t_m, double yaw_deg) {
+  Eigen::Isometry3d J = Eigen::Isometry3d::Identity();
+  J.translation() = t_m;
+  J.linear() = vmpp::so3Exp<double>(Eigen::Vector3d(0, 0, yaw_deg * 3.14159265358979323846 / 180.0));
+  return J;
+}
+
+}  // namespace
+
+// A slip: the alignment converges with most points matched, but at a pose the platform cannot have
+// reached. At 10 Hz the default bounds (40 m/s², 100 rad/s²) allow 0.2 m and 28.6° off constant
+// velocity. Here the LiDAR appears to jump sideways within one scan: 0.5 m is reported unsure
+// (implausible_motion), 0.1 m is not; the same 0.5 m at a 0.5 s scan period (5 m allowed) is not,
+// nor with the test off. The rotation bound likewise, at 20 rad/s² (5.7° at 10 Hz): a 10° yaw jump
+// is flagged, 3° is not. The poses themselves are the alignment's, right to the jump.
+TEST_CASE("LidarOdometry: a pose off constant velocity by more than the platform can accelerate is unsure", "[lidar_odometry][sim]") {
+  const Scans& s = streetScans(9);
+  vmpp_examples::LidarOdometrySettings slow_scans, no_test, tight_rotation;
+  slow_scans.scan_period_s = 0.5;
+  no_test.max_acceleration_mps2 = 0.0;
+  no_test.max_angular_acceleration_radps2 = 0.0;
+  tight_rotation.max_angular_acceleration_radps2 = 20.0;
+  vmpp_examples::LidarOdometry odom, slow(slow_scans), off(no_test), tight(tight_rotation);
+  for (vmpp_examples::LidarOdometry* o : {&odom, &slow, &off, &tight}) {
+    o->insert(s.dense[0], o->align(s.dense[0]));
+    for (std::size_t k = 1; k < 8; ++k) {
+      const auto r = o->process(s.sparse[k]);
+      INFO("scan " << k);
+      CHECK_FALSE(r.implausible_motion);
+      CHECK_FALSE(r.unsure);
+    }
+  }
+  const Eigen::Isometry3d truth = s.T_world_lidar[0].inverse() * s.T_world_lidar[8];
+  const auto alignedAfter = [&](vmpp_examples::LidarOdometry& o, const Eigen::Isometry3d& J) {
+    const auto r = o.align(seenAfterJump(s, 8, J));
+    const Eigen::Isometry3d E = (truth * J).inverse() * r.T_world_body;
+    INFO("error against the jumped pose " << E.translation().norm() << " m, " << angleDeg(E.linear()) << " deg");
+    CHECK(r.aligned);
+    CHECK_FALSE(r.alignment_failed);
+    CHECK(E.translation().norm() < 0.03);
+    CHECK(angleDeg(E.linear()) < 0.1);
+    return r;
+  };
+  const Eigen::Isometry3d far = jumpBy({0.0, 0.5, 0.0}, 0.0), near = jumpBy({0.0, 0.1, 0.0}, 0.0);
+  const auto r_far = alignedAfter(odom, far);
+  CHECK(r_far.implausible_motion);
+  CHECK(r_far.unsure);
+  const auto r_near = alignedAfter(odom, near);
+  CHECK_FALSE(r_near.implausible_motion);
+  CHECK_FALSE(r_near.unsure);
+  CHECK_FALSE(alignedAfter(slow, far).implausible_motion);
+  CHECK_FALSE(alignedAfter(off, far).implausible_motion);
+  CHECK(alignedAfter(tight, jumpBy(Eigen::Vector3d::Zero(), 10.0)).implausible_motion);
+  CHECK_FALSE(alignedAfter(tight, jumpBy(Eigen::Vector3d::Zero(), 3.0)).implausible_motion);
+  CHECK_FALSE(alignedAfter(odom, jumpBy(Eigen::Vector3d::Zero(), 10.0)).implausible_motion);
+
+  // Invalid bounds are refused by name.
+  vmpp_examples::LidarOdometrySettings bad;
+  bad.scan_period_s = 0.0;
+  CHECK_THROWS_WITH(vmpp_examples::LidarOdometry(bad), Catch::Contains("scan_period_s"));
+  bad = {};
+  bad.max_acceleration_mps2 = -1.0;
+  CHECK_THROWS_WITH(vmpp_examples::LidarOdometry(bad), Catch::Contains("max_acceleration_mps2"));
+  bad = {};
+  bad.max_angular_acceleration_radps2 = std::numeric_limits<double>::quiet_NaN();
+  CHECK_THROWS_WITH(vmpp_examples::LidarOdometry(bad), Catch::Contains("max_angular_acceleration_radps2"));
+}
