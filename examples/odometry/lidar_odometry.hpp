@@ -83,8 +83,9 @@ struct LidarOdometrySettings {
   /// person or a multicopter sustains over a scan; at 10 Hz they allow 0.2 m and 29° off constant
   /// velocity, at 2 Hz 5 m and 716° (no test). scan_period_s is the time between consecutive scans;
   /// 0 for either bound turns that test off. The test needs two earlier poses; it does not change any
-  /// pose. Measured on the simulator (README, "vmpp_lo on the simulator"): the slips of `dynamic` are
-  /// 0.23–2.9 m off constant velocity, the good steps of every scene at most 0.13 m and 7.7°.
+  /// pose. Measured on the simulator (README, "vmpp_lo on the simulator"): the slips of `dynamic` end
+  /// 0.23–2.8 m off constant velocity; a step right after a good one at most 0.095 m and 7.7° off in
+  /// any scene, and the true paths themselves 0.027 m and 8.4° (the corridor's corners).
   double scan_period_s = 0.1;
   double max_acceleration_mps2 = 40.0;
   double max_angular_acceleration_radps2 = 100.0;

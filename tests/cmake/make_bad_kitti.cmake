@@ -9,3 +9,7 @@ file(WRITE "${DIR}/mismatch/velodyne/000001.bin" "${scan}")
 file(WRITE "${DIR}/mismatch/poses.txt" "1 0 0 0 0 1 0 0 0 0 1 0\n")
 file(WRITE "${DIR}/no_poses/velodyne/000000.bin" "${scan}")  # good scans, no poses.txt
 file(WRITE "${DIR}/no_poses/velodyne/000001.bin" "${scan}")
+file(MAKE_DIRECTORY "${DIR}/stuck_times/velodyne")  # good scans, times that do not increase
+file(WRITE "${DIR}/stuck_times/velodyne/000000.bin" "${scan}")
+file(WRITE "${DIR}/stuck_times/velodyne/000001.bin" "${scan}")
+file(WRITE "${DIR}/stuck_times/times.txt" "0.5\n0.5\n")
