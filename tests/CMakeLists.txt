@@ -96,10 +96,12 @@ set_tests_properties(vmpp_lo_sim_corridor PROPERTIES PASS_REGULAR_EXPRESSION
 # leaving drives a 2-cycle of 0.009° steps, just above the size at which the sweep alignment ends
 # such a cycle (sweep_aligner.hpp). With --deskew passes (re-de-skew by the motion found, align
 # again) 0.0584 m and 21 unsure (5 before a retried scan whose inlier fraction stays low was
-# reported unsure). The bound is ATE < 0.015 m, at most two scans unsure.
+# reported unsure). The bound is ATE < 0.015 m, at most two scans unsure, and no pose implausible: the
+# truth itself leaves constant velocity by 5.7° there, the alignment by up to 7.7°, against the 29°
+# that the motion test (LidarOdometrySettings::max_angular_acceleration_radps2) allows at 10 Hz.
 add_test(NAME vmpp_lo_sim_corridor_corner COMMAND vmpp_lo --scene corridor --duration 20)
 set_tests_properties(vmpp_lo_sim_corridor_corner PROPERTIES PASS_REGULAR_EXPRESSION
-                     "\"scans\": 200, \"ate_rmse_m\": 0\\.(00|01[0-4])[0-9]*,.*\"unsure_scans\": [0-2],")
+                     "\"scans\": 200, \"ate_rmse_m\": 0\\.(00|01[0-4])[0-9]*,.*\"unsure_scans\": [0-2],.*\"implausible_motion_scans\": 0,")
 # The rosette's first 10 s in the forest, its map started from the sweeps of the first second
 # (--static-start 1; the scene stands still for 2 s): measured ATE 0.0162 m (0.0109 m with
 # --deskew passes), where with no static start one sweep's map rolls the next 1.8° (0.13 m). The bound is ATE < 0.03 m, 9 static scans.
@@ -111,10 +113,13 @@ set_tests_properties(vmpp_lo_sim_forest_rosette_static_start PROPERTIES PASS_REG
 # defaults: measured ATE 0.137 m (a 0.21 m step in the sweep in which the panels slide, README),
 # 11 scans unsure (301-303 among them: retried, their inlier fraction still low); without change
 # detection (--change-detection 0) it is lost, 1.26 m (the whole scene: 0.130 and 2.2 m). The
-# bound, ATE < 0.2 m, fails for a lost run and for a regression of half the measured error.
+# bound, ATE < 0.2 m, fails for a lost run and for a regression of half the measured error. The
+# motion test flags 13 poses implausible (0.2 m off constant velocity allowed at 10 Hz): the slide at
+# scan 300 (0.225 m) and 302, and the slips at the start's corner, 530-533 and 543-549 (0.2-2.8 m);
+# the bound, 10-19, fails if the slips go unflagged and if flags spread to the good path.
 add_test(NAME vmpp_lo_sim_dynamic COMMAND vmpp_lo --scene dynamic --duration 90)
 set_tests_properties(vmpp_lo_sim_dynamic PROPERTIES PASS_REGULAR_EXPRESSION
-                     "\"scans\": 900, \"ate_rmse_m\": 0\\.(0|1)[0-9]*,.*\"change_detection\": 5,")
+                     "\"scans\": 900, \"ate_rmse_m\": 0\\.(0|1)[0-9]*,.*\"implausible_motion_scans\": 1[0-9],.*\"change_detection\": 5,")
 add_test(NAME vmpp_lo_static_start_needs_times COMMAND ${CMAKE_COMMAND} "-DCMD=$<TARGET_FILE:vmpp_lo>;--kitti;${_bad}/truncated;--static-start;1"
                                           "-DEXPECT=--static-start needs scan times" -P ${CMAKE_CURRENT_SOURCE_DIR}/cmake/expect_failure.cmake)
 set_tests_properties(vmpp_lo_static_start_needs_times PROPERTIES FIXTURES_REQUIRED bad_kitti)
