@@ -82,7 +82,9 @@ struct LidarOdometrySettings {
   /// to a dataset: 40 m/s² (about 4 g) and 100 rad/s² are beyond what a car, a ground robot, a walking
   /// person or a multicopter sustains over a scan; at 10 Hz they allow 0.2 m and 29° off constant
   /// velocity, at 2 Hz 5 m and 716° (no test). scan_period_s is the time between consecutive scans;
-  /// 0 for either bound turns that test off. The test needs two earlier poses; it does not change any
+  /// 0 for either bound turns that test off. The extrapolation assumes that period between every
+  /// two scans: after a dropped scan the pose is a whole step off it (at 10 m/s and 10 Hz, 1 m) and
+  /// is flagged, as the constant-velocity prediction is then that far off too. The test needs two earlier poses; it does not change any
   /// pose. Measured on the simulator (README, "vmpp_lo on the simulator"): the slips of `dynamic` end
   /// 0.23–2.8 m off constant velocity; a step right after a good one at most 0.095 m and 7.7° off in
   /// any scene, and the true paths themselves 0.027 m and 8.4° (the corridor's corners).
