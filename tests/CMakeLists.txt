@@ -103,11 +103,20 @@ add_test(NAME vmpp_lo_sim_corridor_corner COMMAND vmpp_lo --scene corridor --dur
 set_tests_properties(vmpp_lo_sim_corridor_corner PROPERTIES PASS_REGULAR_EXPRESSION
                      "\"scans\": 200, \"ate_rmse_m\": 0\\.(00|01[0-4])[0-9]*,.*\"unsure_scans\": [0-2],.*\"implausible_motion_scans\": 0,")
 # The rosette's first 10 s in the forest, its map started from the sweeps of the first second
-# (--static-start 1; the scene stands still for 2 s): measured ATE 0.0162 m (0.0109 m with
-# --deskew passes), where with no static start one sweep's map rolls the next 1.8° (0.13 m). The bound is ATE < 0.03 m, 9 static scans.
+# (--static-start 1; the scene stands still for 2 s): measured ATE 0.0169 m (0.0109 m with
+# --deskew passes); with no static start 0.108 m (trace admission: the first sweep's map is sparse,
+# README), 0.128 m without trace admission, where one sweep's map rolls the next 1.8°. The bound is
+# ATE < 0.03 m, 9 static scans.
 add_test(NAME vmpp_lo_sim_forest_rosette_static_start COMMAND vmpp_lo --scene forest --lidar rosette --duration 10 --static-start 1)
 set_tests_properties(vmpp_lo_sim_forest_rosette_static_start PROPERTIES PASS_REGULAR_EXPRESSION
                      "\"scans\": 100, \"ate_rmse_m\": 0\\.0[0-2][0-9]*,.*\"static_scans\": 9,")
+# The rosette's first 20 s on the street, no static start, defaults (trace admission on for the
+# rosette: a voxel's points wait for a second trace of the pattern): measured ATE 0.030 m, end
+# error 0.19 m; with --trace-admission off 0.72 m and 54 m, lost. The bound is ATE < 0.1 m with
+# trace admission reported on.
+add_test(NAME vmpp_lo_sim_street_rosette COMMAND vmpp_lo --scene street --lidar rosette --duration 20)
+set_tests_properties(vmpp_lo_sim_street_rosette PROPERTIES PASS_REGULAR_EXPRESSION
+                     "\"scans\": 200, \"ate_rmse_m\": 0\\.0[0-9]*,.*\"trace_admission\": true,")
 # The first 90 s of the `dynamic` scene (two corridor laps; panels close 0.2 m in front of the
 # walls at 30 s; 900 of its 1263 scans, through the first lap's slips at the start's corner),
 # defaults: measured ATE 0.137 m (a 0.21 m step in the sweep in which the panels slide, README),

@@ -6,6 +6,8 @@
 #include <chrono>
 #include <exception>
 #include <memory>
+#include <stdexcept>
+#include <string>
 #include <thread>
 #include <vector>
 
@@ -97,6 +99,65 @@ ScanResult LidarOdometry::insert(const std::vector<Eigen::Vector3d>& scan_body, 
   poses_.push_back(aligned.T_world_body);
   last_covariance_ = aligned.covariance;
   return aligned;
+}
+
+ScanResult LidarOdometry::insertSweep(const std::vector<Eigen::Vector3d>& scan_end, const std::vector<SweepPoint>& sweep,
+                                      ScanResult aligned) {
+  if (scan_end.size() != sweep.size())
+    throw std::invalid_argument("LidarOdometry::insertSweep: " + std::to_string(scan_end.size()) + " points but " +
+                                std::to_string(sweep.size()) + " sweep points");
+  if (!s_.trace_admission) return insert(scan_end, aligned);
+  const Eigen::Isometry3d& T = aligned.T_world_body;
+  const Eigen::Isometry3d T_body_world = T.inverse();
+  const double size = s_.map.voxel_size_m;
+  std::vector<Eigen::Vector3d> admitted;
+  admitted.reserve(scan_end.size());
+  for (auto& kv : sweep_voxels_) kv.second.clear();
+  for (std::size_t j = 0; j < scan_end.size(); ++j) {
+    const auto key = vmpp::voxelKeyOf<double>(T * scan_end[j], size);
+    if (key) sweep_voxels_[*key].push_back(j);
+    else admitted.push_back(scan_end[j]);  // non-finite or beyond the key range: the map's insert judges it
+  }
+  std::size_t from_waiting = 0;
+  for (auto& [key, idx] : sweep_voxels_) {
+    if (idx.empty()) continue;
+    std::sort(idx.begin(), idx.end(), [&](std::size_t a, std::size_t b) { return sweep[a].s < sweep[b].s; });
+    bool two_traces = false;
+    for (std::size_t q = 1; q < idx.size() && !two_traces; ++q) two_traces = sweep[idx[q]].s - sweep[idx[q - 1]].s > s_.trace_gap;
+    const auto w = waiting_.find(key);
+    // Waiting points are a trace of an earlier sweep; a plane in the voxel needs no second trace.
+    if (two_traces || w != waiting_.end() || fine_->lookup(T * scan_end[idx.front()])) {
+      for (const std::size_t q : idx) admitted.push_back(scan_end[q]);
+      if (w != waiting_.end()) {
+        for (const Eigen::Vector3d& p : w->second.p_world) admitted.push_back(T_body_world * p);
+        from_waiting += w->second.p_world.size();
+        waiting_points_ -= w->second.p_world.size();
+        waiting_.erase(w);
+      }
+    } else {
+      WaitingVoxel& nw = waiting_[key];
+      nw.first_sweep = sweeps_inserted_;
+      for (const std::size_t q : idx) nw.p_world.push_back(T * scan_end[q]);
+      waiting_points_ += idx.size();
+    }
+  }
+  // Voxels a second trace has not crossed in time: their points go.
+  for (auto it = waiting_.begin(); it != waiting_.end();) {
+    if (sweeps_inserted_ - it->second.first_sweep >= s_.trace_wait_sweeps) {
+      waiting_points_ -= it->second.p_world.size();
+      it = waiting_.erase(it);
+    } else {
+      ++it;
+    }
+  }
+  // Keep the per-sweep voxel lists from growing without bound over a long run.
+  if (sweep_voxels_.size() > 4 * scan_end.size() + 1024) sweep_voxels_.clear();
+  ++sweeps_inserted_;
+  ScanResult out = insert(admitted, aligned);
+  out.admitted_points = admitted.size();
+  out.admitted_waiting_points = from_waiting;
+  out.waiting_points = waiting_points_;
+  return out;
 }
 
 ScanResult LidarOdometry::alignFrom(const std::vector<Eigen::Vector3d>& scan_body,

@@ -31,10 +31,12 @@
 #include <cstddef>
 #include <memory>
 #include <stdexcept>
+#include <unordered_map>
 #include <vector>
 
 #include <Eigen/Geometry>
 
+#include <vmpp/map/voxel_key.hpp>
 #include <vmpp/map/voxel_map.hpp>
 #include <vmpp/residual/point_to_plane.hpp>
 
@@ -91,6 +93,21 @@ struct LidarOdometrySettings {
   double scan_period_s = 0.1;
   double max_acceleration_mps2 = 40.0;
   double max_angular_acceleration_radps2 = 100.0;
+  /// Trace admission (insertSweep), for a scanner that draws one trace across its field of view,
+  /// such as a rosette (Livox). In one sweep such a trace crosses most fine voxels once, as a curve:
+  /// the plane fitted to one curve (spread across it by nothing but range noise) is free to turn
+  /// about the curve, and the next sweep's trace, the same pattern turned by a small angle, aligns
+  /// against those planes by overlaying the curves (README: 1.8° of roll per sweep at standstill).
+  /// With it on, the points of a fine voxel wait outside the maps until a second trace has crossed
+  /// that voxel (a pass more than trace_gap of a sweep apart from the first, in the same sweep or a
+  /// later one) or the voxel has a plane already; then all of them go in. Off by default: the
+  /// beams of a multi-beam spinning LiDAR cross a voxel together, several traces at one time, and
+  /// the rule would read them as one and hold the map back.
+  bool trace_admission = false;
+  /// Points of one voxel more than this fraction of the sweep apart in time belong to two traces.
+  double trace_gap = 0.02;
+  /// A voxel's waiting points are dropped after this many sweeps without a second trace.
+  std::size_t trace_wait_sweeps = 10;
   /// alignSweep(): the continuity prior ties the sweep's start to the previous pose with that pose's
   /// covariance plus these (1σ). H⁻¹ of a converged alignment (micrometres) is far tighter than its
   /// real error against the map; these are of that error's size (about 1 mm and 0.02° on the
@@ -118,6 +135,9 @@ struct LidarOdometrySettings {
       throw std::invalid_argument("LidarOdometrySettings::scan_period_s must be finite and > 0");
     if (!(max_acceleration_mps2 >= 0.0) || !std::isfinite(max_acceleration_mps2))
       throw std::invalid_argument("LidarOdometrySettings::max_acceleration_mps2 must be finite and >= 0 (0: no test)");
+    if (!(trace_gap > 0.0 && trace_gap < 1.0))
+      throw std::invalid_argument("LidarOdometrySettings::trace_gap must be in (0, 1), a fraction of the sweep");
+    if (trace_wait_sweeps < 1) throw std::invalid_argument("LidarOdometrySettings::trace_wait_sweeps must be >= 1");
     if (!(max_angular_acceleration_radps2 >= 0.0) || !std::isfinite(max_angular_acceleration_radps2))
       throw std::invalid_argument(
           "LidarOdometrySettings::max_angular_acceleration_radps2 must be finite and >= 0 (0: no test)");
@@ -149,6 +169,9 @@ struct ScanResult {
   /// Change detection in the fine map at this scan's insert (VoxelMapSettings::change_hits):
   /// converged voxels re-opened, and non-planar voxels that collect afresh.
   std::size_t reopened_voxels = 0, restarted_voxels = 0;
+  /// insertSweep() with trace_admission: points of this sweep that went into the maps, of them those
+  /// that had waited for a second trace, and the points still waiting after the insert.
+  std::size_t admitted_points = 0, admitted_waiting_points = 0, waiting_points = 0;
 };
 
 class LidarOdometry {
@@ -192,6 +215,18 @@ class LidarOdometry {
   /// and appends the pose to the trajectory; `aligned` comes from align() for this scan (or from the
   /// caller's own estimate). Returns it with ms_insert set.
   ScanResult insert(const std::vector<Eigen::Vector3d>& scan_body, ScanResult aligned);
+
+  /// insert() for a sweep whose points carry their times: scan_end[j] is sweep[j] in the end frame
+  /// (as alignSweep() fills it, or the sweep de-skewed some other way). With
+  /// LidarOdometrySettings::trace_admission, only the points of fine voxels that a second trace has
+  /// crossed, or that have a plane, go in, with the waiting points of those voxels (expressed in
+  /// this sweep's frame, so their noise is modelled from this pose); the others wait. Without it,
+  /// the same as insert(scan_end, aligned). Throws std::invalid_argument when the sizes differ.
+  ScanResult insertSweep(const std::vector<Eigen::Vector3d>& scan_end, const std::vector<SweepPoint>& sweep,
+                         ScanResult aligned);
+
+  /// Points waiting for a second trace (trace_admission), over all voxels.
+  std::size_t waitingPoints() const { return waiting_points_; }
 
   /// Motion between the last two poses, T_world_prev⁻¹·T_world_last (identity before the second
   /// scan): what constant velocity predicts for the next scan.
@@ -282,6 +317,15 @@ class LidarOdometry {
   std::vector<Eigen::Vector3d> sparse_;
   std::vector<vmpp::PointToPlaneResidual<double>> residuals_;  ///< match buffer, reused by every alignment
   std::vector<SweepPointRotation> rotations_;  ///< alignSweepToMap's per-point buffer, reused likewise
+  /// trace_admission: a fine voxel's points (world frame) waiting for a second trace, with the sweep
+  /// count at their first trace.
+  struct WaitingVoxel {
+    std::vector<Eigen::Vector3d> p_world;
+    std::size_t first_sweep = 0;
+  };
+  std::unordered_map<vmpp::VoxelKey, WaitingVoxel, vmpp::VoxelKeyHash> waiting_;
+  std::size_t waiting_points_ = 0, sweeps_inserted_ = 0;
+  std::unordered_map<vmpp::VoxelKey, std::vector<std::size_t>, vmpp::VoxelKeyHash> sweep_voxels_;  ///< reused
 };
 
 }  // namespace vmpp_examples

@@ -134,6 +134,13 @@ int main(int argc, char** argv) {
                  "the same for the rotation, rad/s^2 (0: no test)")
       ->check(CLI::NonNegativeNumber)
       ->capture_default_str();
+  std::string trace_admission = "auto";
+  app.add_option("--trace-admission", trace_admission,
+                 "with per-point times and the continuous de-skew: a voxel's points wait outside the map until a "
+                 "second trace of the scan pattern crosses it (for single-trace scanners such as a rosette); "
+                 "auto: on for the simulator's rosette, off otherwise")
+      ->check(CLI::IsMember({"auto", "on", "off"}))
+      ->capture_default_str();
   app.add_flag("--verbose", verbose, "one diagnostic line per scan on stderr");
   CLI11_PARSE(app, argc, argv);
   if (kitti_dir.empty() && scene.empty()) {
@@ -166,6 +173,9 @@ int main(int argc, char** argv) {
       throw std::invalid_argument(std::string(plot_path.empty() ? "--reference-out" : "--plot") +
                                   " needs reference poses: give --poses, or put poses.txt in " + kitti_dir);
     if (single_resolution) lo.coarse_voxels_m.clear();
+    // The scan pattern: a single trace (the rosette) needs a second trace through a voxel before
+    // the voxel's points define a plane (LidarOdometrySettings::trace_admission).
+    lo.trace_admission = trace_admission == "on" || (trace_admission == "auto" && sim && ss.lidar == vmpp_sim::LidarType::kRosette);
     // The scan period of the motion plausibility test: given, or what the data says.
     if (scan_period_s > 0) {
       lo.scan_period_s = scan_period_s;
@@ -269,7 +279,9 @@ int main(int argc, char** argv) {
         ms_prepare_in_register += ms_down.back() - before;
         r = odom.align(scan, r.T_world_body);
       }
-      r = odom.insert(scan, r);
+      // With the continuous de-skew, scan[j] is sweep[j] in the end frame: the sweep's times can
+      // decide which voxels have been crossed by a second trace.
+      r = continuous && scan.size() == sweep.size() ? odom.insertSweep(scan, sweep, r) : odom.insert(scan, r);
       ms_register.push_back(msSince(t0) - ms_prepare_in_register);
       ms_insert.push_back(r.ms_insert);
       ms_align.push_back(ms_register.back() - r.ms_insert);
@@ -286,6 +298,9 @@ int main(int argc, char** argv) {
         // Largest standard deviation of the pose, and with a reference the error so far.
         const Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> cov_t(r.covariance.bottomRightCorner<3, 3>());
         std::fprintf(stderr, ", sigma_t_max %.3f m", std::sqrt(std::max(0.0, cov_t.eigenvalues()(2))));
+        if (lo.trace_admission)
+          std::fprintf(stderr, ", admitted %zu (%zu had waited), waiting %zu", r.admitted_points, r.admitted_waiting_points,
+                       r.waiting_points);
         if (i < ref.size() && !est.empty()) {
           const Eigen::Isometry3d E = errorAgainstReference(i, T);
           std::fprintf(stderr, ", error %.3f m %.2f deg", E.translation().norm(),
@@ -331,6 +346,7 @@ int main(int argc, char** argv) {
        << ", \"peak_rss_mb\": " << double(ru.ru_maxrss) / 1024.0 << ", \"fathers\": " << st.fathers
        << ", \"planar_voxels\": " << st.planar_voxels << ", \"unsure_scans\": " << unsure << ", \"retried_scans\": " << retried
        << ", \"implausible_motion_scans\": " << implausible << ", \"scan_period_s\": " << lo.scan_period_s
+       << ", \"trace_admission\": " << (lo.trace_admission ? "true" : "false") << ", \"waiting_points\": " << odom.waitingPoints()
        << ", \"static_scans\": " << static_scans << ", \"threads\": " << lo.threads << ", \"change_detection\": " << map_settings.change_hits
        << ", \"reopened_voxels\": " << reopened << ", \"restarted_voxels\": " << restarted << ", \"merging\": " << (no_merging ? "false" : "true") << ", \"fusion\": \"" << fusion << "\"";
     if (sim) js << ", \"scene\": \"" << scene << "\", \"lidar\": \"" << lidar << "\", \"deskew\": \"" << deskew_mode << "\", \"deskew_passes\": " << deskew_passes;

@@ -404,3 +404,109 @@ TEST_CASE("LidarOdometry: a pose off constant velocity by more than the platform
   bad.max_angular_acceleration_radps2 = std::numeric_limits<double>::quiet_NaN();
   CHECK_THROWS_WITH(vmpp_examples::LidarOdometry(bad), Catch::Contains("max_angular_acceleration_radps2"));
 }
+
+namespace {
+
+/// A trace of a scan pattern across the floor z = −1.5: n points along x from x0, at y, with times
+/// s0 + (s1 − s0)·k/(n − 1) (fractions of the sweep). In the body frame of the identity pose.
+void addTrace(std::vector<Eigen::Vector3d>& scan, std::vector<vmpp_examples::SweepPoint>& sweep, double x0, double y,
+              int n, double s0, double s1) {
+  for (int k = 0; k < n; ++k) {
+    const Eigen::Vector3d p(x0 + 0.05 * k, y, -1.5);
+    scan.push_back(p);
+    sweep.push_back({p, s0 + (s1 - s0) * k / double(n - 1)});
+  }
+}
+
+/// A result to insert at the identity pose: the first scan's, or one aligned there.
+vmpp_examples::ScanResult atIdentity(bool first) {
+  vmpp_examples::ScanResult r;
+  r.aligned = !first;
+  if (!first) r.covariance = 1e-8 * Eigen::Matrix<double, 6, 6>::Identity();
+  return r;
+}
+
+}  // namespace
+
+// Trace admission: one trace through a voxel waits outside the maps; a second trace, in a later
+// sweep or in the same sweep more than trace_gap later, lets both in; a voxel with a plane takes a
+// single trace at once; waiting points that no second trace meets are dropped after
+// trace_wait_sweeps; off, insertSweep() is insert().
+TEST_CASE("LidarOdometry: with trace admission a voxel's points wait for a second trace", "[lidar_odometry]") {
+  vmpp_examples::LidarOdometrySettings s;
+  s.trace_admission = true;
+  s.trace_wait_sweeps = 3;
+  vmpp_examples::LidarOdometry odom(s);
+  // Sweep 0: one trace along x ∈ [0, 4.95) at y = 0.2 (10 voxels of 0.5 m, 10 points each), its
+  // times 0.01 of a sweep apart: one pass per voxel.
+  std::vector<Eigen::Vector3d> scan;
+  std::vector<vmpp_examples::SweepPoint> sweep;
+  addTrace(scan, sweep, 0.0, 0.2, 100, 0.0, 0.99);
+  auto r = odom.insertSweep(scan, sweep, atIdentity(true));
+  CHECK(r.admitted_points == 0);
+  CHECK(r.waiting_points == 100);
+  CHECK(odom.waitingPoints() == 100);
+  CHECK(odom.map().stats().points_held == 0);
+  CHECK(odom.poses().size() == 1);
+
+  // Sweep 1: a second trace through the same voxels (y = 0.3, reversed in time): both go in.
+  scan.clear();
+  sweep.clear();
+  addTrace(scan, sweep, 0.0, 0.3, 100, 0.99, 0.0);
+  r = odom.insertSweep(scan, sweep, atIdentity(false));
+  CHECK(r.admitted_points == 200);
+  CHECK(r.admitted_waiting_points == 100);
+  CHECK(r.waiting_points == 0);
+  CHECK(odom.map().stats().points_held == 200);
+  CHECK(odom.map().stats().planar_voxels == 10);
+  CHECK(odom.map().checkInvariants().empty());
+
+  // Sweep 2: one trace through those voxels, which now hold planes (admitted at once), and two
+  // passes of one sweep through new voxels (x ∈ [10, 12.5), times 0.0–0.2 and 0.5–0.7: admitted);
+  // one pass through further new voxels (x ∈ [20, 22.5): waits).
+  scan.clear();
+  sweep.clear();
+  addTrace(scan, sweep, 0.0, 0.25, 100, 0.0, 0.3);
+  addTrace(scan, sweep, 10.0, 0.1, 50, 0.0, 0.2);
+  addTrace(scan, sweep, 10.0, 0.4, 50, 0.5, 0.7);
+  addTrace(scan, sweep, 20.0, 0.2, 50, 0.8, 0.99);
+  r = odom.insertSweep(scan, sweep, atIdentity(false));
+  CHECK(r.admitted_points == 200);
+  CHECK(r.admitted_waiting_points == 0);
+  CHECK(r.waiting_points == 50);
+  CHECK(odom.map().stats().points_held == 400);
+
+  // Sweeps 3 and 4 cross other voxels only: the trace at x ≥ 20 waited its three sweeps and is
+  // dropped at sweep 5.
+  for (int k = 3; k <= 5; ++k) {
+    scan.clear();
+    sweep.clear();
+    addTrace(scan, sweep, 0.0, 0.35, 10, 0.0, 0.05);  // the first voxel: has a plane
+    r = odom.insertSweep(scan, sweep, atIdentity(false));
+    INFO("sweep " << k);
+    CHECK(r.admitted_points == 10);
+    CHECK(r.waiting_points == (k < 5 ? 50u : 0u));
+  }
+  CHECK(odom.map().checkInvariants().empty());
+
+  // Sizes must agree.
+  sweep.pop_back();
+  CHECK_THROWS_WITH(odom.insertSweep(scan, sweep, atIdentity(false)), Catch::Contains("insertSweep"));
+
+  // Off (the default): insertSweep is insert.
+  vmpp_examples::LidarOdometry plain;
+  scan.clear();
+  sweep.clear();
+  addTrace(scan, sweep, 0.0, 0.2, 100, 0.0, 0.99);
+  r = plain.insertSweep(scan, sweep, atIdentity(true));
+  CHECK(plain.map().stats().points_held == 100);
+  CHECK(plain.waitingPoints() == 0);
+
+  // Invalid settings are refused by name.
+  vmpp_examples::LidarOdometrySettings bad;
+  bad.trace_gap = 1.0;
+  CHECK_THROWS_WITH(vmpp_examples::LidarOdometry(bad), Catch::Contains("trace_gap"));
+  bad = {};
+  bad.trace_wait_sweeps = 0;
+  CHECK_THROWS_WITH(vmpp_examples::LidarOdometry(bad), Catch::Contains("trace_wait_sweeps"));
+}
