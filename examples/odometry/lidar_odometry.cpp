@@ -123,7 +123,8 @@ ScanResult LidarOdometry::insertSweep(const std::vector<Eigen::Vector3d>& scan_e
     if (idx.empty()) continue;
     std::sort(idx.begin(), idx.end(), [&](std::size_t a, std::size_t b) { return sweep[a].s < sweep[b].s; });
     bool two_traces = false;
-    for (std::size_t q = 1; q < idx.size() && !two_traces; ++q) two_traces = sweep[idx[q]].s - sweep[idx[q - 1]].s > s_.trace_gap;
+    for (std::size_t q = 1; q < idx.size() && !two_traces; ++q)
+      two_traces = sweep[idx[q]].s - sweep[idx[q - 1]].s > s_.trace_gap;
     const auto w = waiting_.find(key);
     // Waiting points are a trace of an earlier sweep; a plane in the voxel needs no second trace.
     if (two_traces || w != waiting_.end() || fine_->lookup(T * scan_end[idx.front()])) {

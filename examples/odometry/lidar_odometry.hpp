@@ -86,10 +86,11 @@ struct LidarOdometrySettings {
   /// velocity, at 2 Hz 5 m and 716° (no test). scan_period_s is the time between consecutive scans;
   /// 0 for either bound turns that test off. The extrapolation assumes that period between every
   /// two scans: after a dropped scan the pose is a whole step off it (at 10 m/s and 10 Hz, 1 m) and
-  /// is flagged, as the constant-velocity prediction is then that far off too. The test needs two earlier poses; it does not change any
-  /// pose. Measured on the simulator (README, "vmpp_lo on the simulator"): the slips of `dynamic` end
-  /// 0.23–2.8 m off constant velocity; a step right after a good one at most 0.095 m and 7.7° off in
-  /// any scene, and the true paths themselves 0.027 m and 8.4° (the corridor's corners).
+  /// is flagged, as the constant-velocity prediction is then that far off too. The test needs two
+  /// earlier poses; it does not change any pose. Measured on the simulator (README, "vmpp_lo on the
+  /// simulator"): the slips of `dynamic` end 0.23–2.8 m off constant velocity; a step right after a
+  /// good one at most 0.095 m and 7.7° off in any scene, and the true paths themselves 0.027 m and
+  /// 8.4° (the corridor's corners).
   double scan_period_s = 0.1;
   double max_acceleration_mps2 = 40.0;
   double max_angular_acceleration_radps2 = 100.0;
@@ -135,12 +136,12 @@ struct LidarOdometrySettings {
       throw std::invalid_argument("LidarOdometrySettings::scan_period_s must be finite and > 0");
     if (!(max_acceleration_mps2 >= 0.0) || !std::isfinite(max_acceleration_mps2))
       throw std::invalid_argument("LidarOdometrySettings::max_acceleration_mps2 must be finite and >= 0 (0: no test)");
-    if (!(trace_gap > 0.0 && trace_gap < 1.0))
-      throw std::invalid_argument("LidarOdometrySettings::trace_gap must be in (0, 1), a fraction of the sweep");
-    if (trace_wait_sweeps < 1) throw std::invalid_argument("LidarOdometrySettings::trace_wait_sweeps must be >= 1");
     if (!(max_angular_acceleration_radps2 >= 0.0) || !std::isfinite(max_angular_acceleration_radps2))
       throw std::invalid_argument(
           "LidarOdometrySettings::max_angular_acceleration_radps2 must be finite and >= 0 (0: no test)");
+    if (!(trace_gap > 0.0 && trace_gap < 1.0))
+      throw std::invalid_argument("LidarOdometrySettings::trace_gap must be in (0, 1), a fraction of the sweep");
+    if (trace_wait_sweeps < 1) throw std::invalid_argument("LidarOdometrySettings::trace_wait_sweeps must be >= 1");
     if (!(continuity_rotation_sigma_rad > 0.0) || !std::isfinite(continuity_rotation_sigma_rad))
       throw std::invalid_argument("LidarOdometrySettings::continuity_rotation_sigma_rad must be finite and > 0");
     if (!(continuity_translation_sigma_m > 0.0) || !std::isfinite(continuity_translation_sigma_m))

@@ -175,7 +175,8 @@ int main(int argc, char** argv) {
     if (single_resolution) lo.coarse_voxels_m.clear();
     // The scan pattern: a single trace (the rosette) needs a second trace through a voxel before
     // the voxel's points define a plane (LidarOdometrySettings::trace_admission).
-    lo.trace_admission = trace_admission == "on" || (trace_admission == "auto" && sim && ss.lidar == vmpp_sim::LidarType::kRosette);
+    lo.trace_admission =
+        trace_admission == "on" || (trace_admission == "auto" && sim && ss.lidar == vmpp_sim::LidarType::kRosette);
     // The scan period of the motion plausibility test: given, or what the data says.
     if (scan_period_s > 0) {
       lo.scan_period_s = scan_period_s;
