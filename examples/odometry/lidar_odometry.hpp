@@ -19,7 +19,10 @@
 // constant velocity by more than a body can accelerate in one scan period (a slip).
 //
 // For sweeps whose points carry their times, alignSweep() then solves the sweep's start and end
-// poses with its points (sweep_aligner.hpp), so that the de-skew follows the motion found.
+// poses with its points (sweep_aligner.hpp), so that the de-skew follows the motion found, and
+// insertSweep() can hold back, for a single-trace scanner (a rosette), the voxels that only one
+// trace of the pattern has crossed: the plane of one curve is free to turn about it
+// (LidarOdometrySettings::trace_admission).
 //
 // The registration and the map update are compiled once, in lidar_odometry.cpp (the vmpp_odometry
 // library, with the aligners' sweep_aligner.cpp and gauss_newton_aligner.cpp): link that library,
