@@ -280,9 +280,9 @@ int main(int argc, char** argv) {
         ms_prepare_in_register += ms_down.back() - before;
         r = odom.align(scan, r.T_world_body);
       }
-      // With the continuous de-skew, scan[j] is sweep[j] in the end frame: the sweep's times can
-      // decide which voxels have been crossed by a second trace.
-      r = continuous && scan.size() == sweep.size() ? odom.insertSweep(scan, sweep, r) : odom.insert(scan, r);
+      // With the continuous de-skew, scan[j] is sweep[j] in the end frame (prepareSweep's scan, or
+      // alignSweep's scan_end): the sweep's times can decide which voxels a second trace has crossed.
+      r = continuous ? odom.insertSweep(scan, sweep, r) : odom.insert(scan, r);
       ms_register.push_back(msSince(t0) - ms_prepare_in_register);
       ms_insert.push_back(r.ms_insert);
       ms_align.push_back(ms_register.back() - r.ms_insert);
