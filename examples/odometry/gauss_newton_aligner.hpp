@@ -45,10 +45,53 @@ std::size_t matchAllWithThreads(const vmpp::PointToPlaneMatcher<double>& matcher
   return vmpp::matchAllParallel(matcher, cloud_body, T_world_body, noise, out, per_thread, threads, cov_pose);
 }
 
+/// Log of a rotation matrix as a rotation vector.
+inline Eigen::Vector3d so3Log(const Eigen::Matrix3d& R) {
+  const Eigen::AngleAxisd aa(R);
+  return aa.angle() * aa.axis();
+}
+
+/// A Gaussian prior on a pose, in the aligners' perturbation (R·Exp(δθ), t + δt): the pose's
+/// deviation r = [Log(R_priorᵀR); t − t_prior] costs ½ rᵀ Ω r. With it the normal equations are
+/// those of the maximum a posteriori pose (the prediction as a measurement, as in an iterated
+/// Kalman update): where the map constrains the pose well, Ω is negligible against the points'
+/// information; in a direction the map leaves weak or free, the pose stays with the prior instead
+/// of following the noise.
+struct PosePrior {
+  Eigen::Isometry3d T_world_body = Eigen::Isometry3d::Identity();
+  Eigen::Matrix<double, 6, 6> information = Eigen::Matrix<double, 6, 6>::Zero();  ///< Ω, [δθ δt]
+
+  /// Diagonal Ω from 1σ sigmas; a sigma of 0 leaves that block out (no prior there).
+  static PosePrior fromSigmas(const Eigen::Isometry3d& T, double rotation_sigma_rad, double translation_sigma_m) {
+    PosePrior p;
+    p.T_world_body = T;
+    if (rotation_sigma_rad > 0)
+      p.information.topLeftCorner<3, 3>().diagonal().setConstant(1.0 / (rotation_sigma_rad * rotation_sigma_rad));
+    if (translation_sigma_m > 0)
+      p.information.bottomRightCorner<3, 3>().diagonal().setConstant(1.0 / (translation_sigma_m * translation_sigma_m));
+    return p;
+  }
+
+  /// Adds the prior's terms at pose T to H and g (6×6 and 6×1 blocks, [δθ δt]):
+  /// ∂r/∂δθ = J_r⁻¹(Log(R_priorᵀR)), ∂r/∂δt = I.
+  template <typename MatH, typename VecG>
+  void addTo(const Eigen::Isometry3d& T, MatH&& H, VecG&& g) const {
+    Eigen::Matrix<double, 6, 1> r;
+    r.head<3>() = so3Log(T_world_body.linear().transpose() * T.linear());
+    r.tail<3>() = T.translation() - T_world_body.translation();
+    Eigen::Matrix<double, 6, 6> J = Eigen::Matrix<double, 6, 6>::Identity();
+    J.topLeftCorner<3, 3>() = vmpp::so3RightJacobian<double>(r.head<3>()).inverse();
+    const Eigen::Matrix<double, 6, 6> JtO = J.transpose() * information;
+    H += JtO * J;
+    g += JtO * r;
+  }
+};
+
 struct AlignResult {
   Eigen::Isometry3d T_world_body = Eigen::Isometry3d::Identity();
-  /// [δθ δt]: H⁻¹ of the last step, or the prior (AlignSettings' sigmas) when no step was solved
-  /// (fewer than 6 residuals at the first iteration, or a singular H).
+  /// [δθ δt]: H⁻¹ of the last step (the pose prior's information included when one is given), or
+  /// the prior (AlignSettings' sigmas) when no step was solved (fewer than 6 residuals at the first
+  /// iteration, or a singular H).
   Eigen::Matrix<double, 6, 6> covariance = Eigen::Matrix<double, 6, 6>::Identity();
   int iterations = 0;
   std::size_t residuals = 0;       ///< residuals of the last iteration
@@ -78,11 +121,14 @@ inline void huberNormalEquations(const std::vector<vmpp::PointToPlaneResidual<do
 
 /// Aligns `cloud_body` to the map from the initial guess T_world_body. `residuals` is the matcher's
 /// output buffer, overwritten every iteration: pass the same vector on every call (a member of the
-/// odometry) and, once it has grown to a scan's size, alignment allocates nothing.
+/// odometry) and, once it has grown to a scan's size, alignment allocates nothing. With `pose_prior`
+/// the steps minimise the residuals plus the prior (PosePrior); the covariance is then the
+/// posterior's, while relative_min_information stays the map's alone (what the points constrain).
 template <typename Cloud>
 AlignResult alignToMap(const vmpp::PointToPlaneMatcher<double>& matcher, const Cloud& cloud_body,
                        const vmpp::PointNoiseModeld& noise, const Eigen::Isometry3d& T_init, const AlignSettings& s,
-                       std::vector<vmpp::PointToPlaneResidual<double>>& residuals) {
+                       std::vector<vmpp::PointToPlaneResidual<double>>& residuals,
+                       const PosePrior* pose_prior = nullptr) {
   AlignResult res;
   res.T_world_body = T_init;
   Eigen::Matrix<double, 6, 6> prior = Eigen::Matrix<double, 6, 6>::Zero();
@@ -100,6 +146,7 @@ AlignResult alignToMap(const vmpp::PointToPlaneMatcher<double>& matcher, const C
     huberNormalEquations(residuals, cov_gate, s.huber_k, H, g);
     const Eigen::SelfAdjointEigenSolver<Eigen::Matrix<double, 6, 6>> es(H, Eigen::EigenvaluesOnly);
     res.relative_min_information = es.eigenvalues()(0) / es.eigenvalues()(5);
+    if (pose_prior) pose_prior->addTo(res.T_world_body, H, g);
     const Eigen::LDLT<Eigen::Matrix<double, 6, 6>> ldlt(H);
     const Eigen::Matrix<double, 6, 1> delta = -ldlt.solve(g);
     if (!delta.allFinite()) return res;
@@ -133,7 +180,7 @@ AlignResult alignToMap(const vmpp::PointToPlaneMatcher<double>& matcher, const C
 // cloud types are instantiated where they are used.
 extern template AlignResult alignToMap(const vmpp::PointToPlaneMatcher<double>&, const std::vector<Eigen::Vector3d>&,
                                        const vmpp::PointNoiseModeld&, const Eigen::Isometry3d&, const AlignSettings&,
-                                       std::vector<vmpp::PointToPlaneResidual<double>>&);
+                                       std::vector<vmpp::PointToPlaneResidual<double>>&, const PosePrior*);
 extern template AlignResult alignToMap(const vmpp::PointToPlaneMatcher<double>&, const std::vector<Eigen::Vector3d>&,
                                        const vmpp::PointNoiseModeld&, const Eigen::Isometry3d&, const AlignSettings&);
 

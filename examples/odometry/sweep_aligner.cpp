@@ -10,14 +10,16 @@ SweepAlignResult alignSweepToMap(const vmpp::PointToPlaneMatcher<double>& matche
                                  const Eigen::Matrix<double, 6, 6>& cov_begin_prior, const AlignSettings& a,
                                  std::vector<vmpp::PointToPlaneResidual<double>>& residuals,
                                  std::vector<SweepPointRotation>& rotations,
-                                 std::vector<Eigen::Vector3d>& scan_end) {
+                                 std::vector<Eigen::Vector3d>& scan_end, const PosePrior* end_prior) {
   using Mat6 = Eigen::Matrix<double, 6, 6>;
   using Mat12 = Eigen::Matrix<double, 12, 12>;
   using Vec12 = Eigen::Matrix<double, 12, 1>;
   const Eigen::LDLT<Mat6> prior_ldlt(cov_begin_prior);
   if (prior_ldlt.info() != Eigen::Success || !cov_begin_prior.allFinite())
     throw std::invalid_argument("alignSweepToMap: cov_begin_prior is not a finite positive definite covariance");
-  const Mat6 info_begin = prior_ldlt.solve(Mat6::Identity());
+  PosePrior continuity;
+  continuity.T_world_body = T_world_begin_prior;
+  continuity.information = prior_ldlt.solve(Mat6::Identity());
 
   SweepMotion m = start;
   // Each point's Exp(sφ) and J_r(sφ), computed once per iteration where the point is placed and
@@ -68,14 +70,9 @@ SweepAlignResult alignSweepToMap(const vmpp::PointToPlaneMatcher<double>& matche
     }
     const Mat12 H_full = H.selfadjointView<Eigen::Lower>();  // the updates filled the lower half
     H = H_full;
-    // Continuity: r_c = [Log(R_priorᵀ R_b); t_b − t_prior], ∂r_c/∂δθ_b = J_r⁻¹(Log(…)), ∂r_c/∂δt_b = I.
-    Eigen::Matrix<double, 6, 1> r_c;
-    r_c.head<3>() = so3Log(T_world_begin_prior.linear().transpose() * m.begin().linear());
-    r_c.tail<3>() = m.begin().translation() - T_world_begin_prior.translation();
-    Mat6 J_c = Mat6::Identity();
-    J_c.topLeftCorner<3, 3>() = vmpp::so3RightJacobian<double>(r_c.head<3>()).inverse();
-    H.topLeftCorner<6, 6>() += J_c.transpose() * info_begin * J_c;
-    g.head<6>() += J_c.transpose() * info_begin * r_c;
+    // Continuity: the start's Gaussian about T_world_begin_prior; and the end's prior if given.
+    continuity.addTo(m.begin(), H.topLeftCorner<6, 6>(), g.head<6>());
+    if (end_prior) end_prior->addTo(m.end(), H.bottomRightCorner<6, 6>(), g.tail<6>());
 
     const Eigen::LDLT<Mat12> ldlt(H);
     Vec12 delta = -ldlt.solve(g);
@@ -117,10 +114,10 @@ SweepAlignResult alignSweepToMap(const vmpp::PointToPlaneMatcher<double>& matche
                                  const SweepMotion& start, const Eigen::Isometry3d& T_world_begin_prior,
                                  const Eigen::Matrix<double, 6, 6>& cov_begin_prior, const AlignSettings& a,
                                  std::vector<vmpp::PointToPlaneResidual<double>>& residuals,
-                                 std::vector<Eigen::Vector3d>& scan_end) {
+                                 std::vector<Eigen::Vector3d>& scan_end, const PosePrior* end_prior) {
   std::vector<SweepPointRotation> rotations;
   return alignSweepToMap(matcher, sweep, noise, start, T_world_begin_prior, cov_begin_prior, a, residuals, rotations,
-                         scan_end);
+                         scan_end, end_prior);
 }
 
 }  // namespace vmpp_examples

@@ -34,12 +34,6 @@
 
 namespace vmpp_examples {
 
-/// Log of a rotation matrix as a rotation vector.
-inline Eigen::Vector3d so3Log(const Eigen::Matrix3d& R) {
-  const Eigen::AngleAxisd aa(R);
-  return aa.angle() * aa.axis();
-}
-
 /// Exp(w) and the right Jacobian J_r(w) together (Rodrigues' coefficients shared): the same
 /// functions as vmpp::so3Exp and vmpp::so3RightJacobian, with one sin and one cos for both.
 inline void so3ExpAndRightJacobian(const Eigen::Vector3d& w, Eigen::Matrix3d& E, Eigen::Matrix3d& Jr) {
@@ -201,14 +195,15 @@ struct SweepAlignResult {
 /// motion, T_end⁻¹·T(s)·p: the de-skewed sweep to insert at the end pose. `residuals` is the
 /// matcher's buffer and `rotations` holds each point's rotation terms: pass the same two (members
 /// of the odometry) on every call and, once they have grown to a sweep's size, the alignment
-/// allocates nothing.
+/// allocates nothing. `end_prior`, when given, adds a Gaussian on the end pose (a motion model's
+/// prediction, PosePrior); the end's covariance and relative minimum information then include it.
 SweepAlignResult alignSweepToMap(const vmpp::PointToPlaneMatcher<double>& matcher,
                                  const std::vector<SweepPoint>& sweep, const vmpp::PointNoiseModeld& noise,
                                  const SweepMotion& start, const Eigen::Isometry3d& T_world_begin_prior,
                                  const Eigen::Matrix<double, 6, 6>& cov_begin_prior, const AlignSettings& a,
                                  std::vector<vmpp::PointToPlaneResidual<double>>& residuals,
                                  std::vector<SweepPointRotation>& rotations,
-                                 std::vector<Eigen::Vector3d>& scan_end);
+                                 std::vector<Eigen::Vector3d>& scan_end, const PosePrior* end_prior = nullptr);
 
 /// The same with a working buffer of its own (allocated on every call).
 SweepAlignResult alignSweepToMap(const vmpp::PointToPlaneMatcher<double>& matcher,
@@ -216,6 +211,6 @@ SweepAlignResult alignSweepToMap(const vmpp::PointToPlaneMatcher<double>& matche
                                  const SweepMotion& start, const Eigen::Isometry3d& T_world_begin_prior,
                                  const Eigen::Matrix<double, 6, 6>& cov_begin_prior, const AlignSettings& a,
                                  std::vector<vmpp::PointToPlaneResidual<double>>& residuals,
-                                 std::vector<Eigen::Vector3d>& scan_end);
+                                 std::vector<Eigen::Vector3d>& scan_end, const PosePrior* end_prior = nullptr);
 
 }  // namespace vmpp_examples
