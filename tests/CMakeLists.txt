@@ -90,45 +90,53 @@ add_test(NAME vmpp_lo_sim_corridor COMMAND vmpp_lo --scene corridor --duration 5
 set_tests_properties(vmpp_lo_sim_corridor PROPERTIES PASS_REGULAR_EXPRESSION
                      "\"scans\": 50, \"ate_rmse_m\": 0\\.00[0-9]*,.*\"unsure_scans\": 0,.*\"change_detection\": 5,")
 # The corridor's first 20 s, through its first corner (scan 128: the turn rate steps from 0 to
-# 86°/s): measured ATE 0.0059 m and two scans unsure (before change detection was a default: 0.0058 m,
-# none). Both are scans whose alignment ends at the 30-iteration limit: 129, the sweep in which the
-# rate steps, 1.5° off and still creeping; 135, 0.14° off, where one residual of 2379 entering and
-# leaving drives a 2-cycle of 0.009° steps, just above the size at which the sweep alignment ends
-# such a cycle (sweep_aligner.hpp). With --deskew passes (re-de-skew by the motion found, align
-# again) 0.0584 m and 21 unsure (5 before a retried scan whose inlier fraction stays low was
-# reported unsure). The bound is ATE < 0.015 m, at most two scans unsure, and no pose implausible: the
-# truth itself leaves constant velocity by 5.7° there, the alignment by up to 7.7°, against the 29°
-# that the motion test (LidarOdometrySettings::max_angular_acceleration_radps2) allows at 10 Hz.
+# 86°/s): measured ATE 0.0057 m, no scan unsure (without the motion prior, --prior-acceleration 0
+# --prior-angular-acceleration 0: 0.0059 m and two unsure, scans 129 and 135, whose alignments
+# ended at the 30-iteration limit: 129, the sweep in which the rate steps, 1.5° off and still
+# creeping; 135, 0.14° off, where one residual of 2379 entering and leaving drove a 2-cycle of
+# 0.009° steps). The bound is ATE < 0.015 m, at most two scans unsure, and no pose implausible: the
+# truth itself leaves constant velocity by 5.7° there, against the 29° that the motion test
+# (LidarOdometrySettings::max_angular_acceleration_radps2) allows at 10 Hz.
 add_test(NAME vmpp_lo_sim_corridor_corner COMMAND vmpp_lo --scene corridor --duration 20)
 set_tests_properties(vmpp_lo_sim_corridor_corner PROPERTIES PASS_REGULAR_EXPRESSION
                      "\"scans\": 200, \"ate_rmse_m\": 0\\.(00|01[0-4])[0-9]*,.*\"unsure_scans\": [0-2],.*\"implausible_motion_scans\": 0,")
 # The rosette's first 10 s in the forest, its map started from the sweeps of the first second
-# (--static-start 1; the scene stands still for 2 s): measured ATE 0.0169 m (0.0109 m with
-# --deskew passes); with no static start 0.108 m (trace admission: the first sweep's map is sparse,
-# README), 0.128 m without trace admission, where one sweep's map rolls the next 1.8°. The bound is
-# ATE < 0.03 m, 9 static scans.
+# (--static-start 1; the scene stands still for 2 s): measured ATE 0.0110 m (0.0169 m without the
+# motion prior); without a static start and before trace admission and the motion prior 0.128 m,
+# where one sweep's map rolled the next 1.8°. The bound is ATE < 0.03 m, 9 static scans.
 add_test(NAME vmpp_lo_sim_forest_rosette_static_start COMMAND vmpp_lo --scene forest --lidar rosette --duration 10 --static-start 1)
 set_tests_properties(vmpp_lo_sim_forest_rosette_static_start PROPERTIES PASS_REGULAR_EXPRESSION
                      "\"scans\": 100, \"ate_rmse_m\": 0\\.0[0-2][0-9]*,.*\"static_scans\": 9,")
 # The rosette's first 20 s on the street, no static start, defaults (trace admission on for the
-# rosette: a voxel's points wait for a second trace of the pattern): measured ATE 0.030 m, end
-# error 0.19 m; with --trace-admission off 0.72 m and 54 m, lost. The bound is ATE < 0.1 m with
-# trace admission reported on.
+# rosette: a voxel's points wait for a second trace of the pattern): measured ATE 0.022 m, end
+# error 0.22 m (0.030 and 0.19 m without the motion prior); with --trace-admission off (and no
+# motion prior) 0.72 m and 54 m, lost. The bound is ATE < 0.1 m with trace admission reported on.
 add_test(NAME vmpp_lo_sim_street_rosette COMMAND vmpp_lo --scene street --lidar rosette --duration 20)
 set_tests_properties(vmpp_lo_sim_street_rosette PROPERTIES PASS_REGULAR_EXPRESSION
                      "\"scans\": 200, \"ate_rmse_m\": 0\\.0[0-9]*,.*\"trace_admission\": true,")
+# The rosette's first 20 s in the square corridor, through its first corner, defaults: measured
+# ATE 0.222 m, end error 0.67 m: 1–2 cm until the corner, where the rosette faces the end wall
+# with 100–130 points a sweep and the pose jumps 0.66 m. Without the motion prior
+# (--prior-acceleration 0 --prior-angular-acceleration 0) the first aligned sweep turned 97° about
+# the optical axis (the view of a square corridor is nearly the same turned by 90°) and the run
+# was lost, ATE 1.65 m, end error 4.8 m. The bound, ATE < 0.35 m with the prior reported, fails
+# for that and for a corner jump half as large again.
+add_test(NAME vmpp_lo_sim_corridor_rosette COMMAND vmpp_lo --scene corridor --lidar rosette --duration 20)
+set_tests_properties(vmpp_lo_sim_corridor_rosette PROPERTIES PASS_REGULAR_EXPRESSION
+                     "\"scans\": 200, \"ate_rmse_m\": 0\\.([0-2]|3[0-4])[0-9]*,.*\"prior_acceleration_mps2\": 4\\.0000,")
 # The first 90 s of the `dynamic` scene (two corridor laps; panels close 0.2 m in front of the
 # walls at 30 s; 900 of its 1263 scans, through the first lap's slips at the start's corner),
-# defaults: measured ATE 0.137 m (a 0.21 m step in the sweep in which the panels slide, README),
-# 11 scans unsure (301-303 among them: retried, their inlier fraction still low); without change
-# detection (--change-detection 0) it is lost, 1.26 m (the whole scene: 0.130 and 2.2 m). The
-# bound, ATE < 0.2 m, fails for a lost run and for a regression of half the measured error. The
-# motion test flags 13 poses implausible (0.2 m off constant velocity allowed at 10 Hz): the slide at
-# scan 300 (0.225 m) and 302, and the slips at the start's corner, 530-533 and 543-549 (0.2-2.8 m);
-# the bound, 10-19, fails if the slips go unflagged and if flags spread to the good path.
+# defaults: measured ATE 0.130 m (a 0.21 m step in the sweep in which the panels slide, README),
+# 6 scans unsure (300-303 among them: retried, their inlier fraction still low); without change
+# detection (--change-detection 0) it is lost (the whole scene: 0.116 and 2.2 m). The bound,
+# ATE < 0.2 m, fails for a lost run and for a regression of half the measured error. The motion
+# test flags 3 poses implausible (0.2 m off constant velocity allowed at 10 Hz): the slide at scan
+# 300 (0.23 m), 302, and 544 at the start's corner. Without the motion prior there were 13: the
+# slips at that corner, 530-533 and 543-549 (0.2-2.8 m), which the prior now keeps from happening.
+# The bound, 1-5, fails if the slide goes unflagged and if flags spread to the good path.
 add_test(NAME vmpp_lo_sim_dynamic COMMAND vmpp_lo --scene dynamic --duration 90)
 set_tests_properties(vmpp_lo_sim_dynamic PROPERTIES PASS_REGULAR_EXPRESSION
-                     "\"scans\": 900, \"ate_rmse_m\": 0\\.(0|1)[0-9]*,.*\"implausible_motion_scans\": 1[0-9],.*\"change_detection\": 5,")
+                     "\"scans\": 900, \"ate_rmse_m\": 0\\.(0|1)[0-9]*,.*\"implausible_motion_scans\": [1-5],.*\"change_detection\": 5,")
 add_test(NAME vmpp_lo_static_start_needs_times COMMAND ${CMAKE_COMMAND} "-DCMD=$<TARGET_FILE:vmpp_lo>;--kitti;${_bad}/truncated;--static-start;1"
                                           "-DEXPECT=--static-start needs scan times" -P ${CMAKE_CURRENT_SOURCE_DIR}/cmake/expect_failure.cmake)
 set_tests_properties(vmpp_lo_static_start_needs_times PROPERTIES FIXTURES_REQUIRED bad_kitti)

@@ -54,8 +54,16 @@ ScanResult LidarOdometry::alignSweep(const std::vector<SweepPoint>& sweep, const
   cov_begin.topLeftCorner<3, 3>().diagonal().array() += s_.continuity_rotation_sigma_rad * s_.continuity_rotation_sigma_rad;
   cov_begin.bottomRightCorner<3, 3>().diagonal().array() +=
       s_.continuity_translation_sigma_m * s_.continuity_translation_sigma_m;
-  const SweepAlignResult res = alignSweepToMap(*fine_matcher_, sweep, noise_, SweepMotion(poses_.back(), rigid.T_world_body),
-                                               poses_.back(), cov_begin, fineSettings(1.0), residuals_, rotations_, scan_end);
+  // The end pose's prior is the one the rigid result had. It adds to the end's information, and so
+  // to the relative minimum information the degeneracy flag reads: a direction only the prior holds
+  // has 2500 per rad² or m² there at 10 Hz, against a largest information of 1·10⁵–3·10⁸ from the
+  // points (the simulated scenes' first 20 s, both LiDARs), so it is flagged (below 10⁻⁴ of the
+  // largest) only where the points give more than 2.5·10⁷.
+  const PosePrior prior = motionPrior(prior_center_, prior_widen_);
+  const SweepAlignResult res =
+      alignSweepToMap(*fine_matcher_, sweep, noise_, SweepMotion(poses_.back(), rigid.T_world_body), poses_.back(),
+                      cov_begin, fineSettings(1.0), residuals_, rotations_, scan_end,
+                      hasMotionPrior() ? &prior : nullptr);
   ScanResult out = rigid;
   out.T_world_body = res.end.T_world_body;
   out.covariance = res.end.covariance;
@@ -97,6 +105,7 @@ ScanResult LidarOdometry::insert(const std::vector<Eigen::Vector3d>& scan_body, 
   aligned.restarted_voxels = fine.restarted_nonplanar;
   aligned.ms_insert = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t_insert).count();
   poses_.push_back(aligned.T_world_body);
+  implausible_.push_back(aligned.implausible_motion);
   last_covariance_ = aligned.covariance;
   return aligned;
 }
@@ -172,13 +181,18 @@ ScanResult LidarOdometry::alignFrom(const std::vector<Eigen::Vector3d>& scan_bod
     sparse_.clear();
     for (std::size_t k = 0; k < scan_body.size(); k += s_.coarse_stride) sparse_.push_back(scan_body[k]);
 
+    prior_center_ = T_world_body_predicted;
+    prior_widen_ = 1.0;
     AlignResult res = coarseToFine(scan_body, T_world_body_predicted, 1.0);
     double frac = double(res.residuals) / double(scan_body.size());
     if (!res.converged || lowInlierFraction(frac)) {
       out.retried = true;
       for (const Eigen::Isometry3d& seed : {last, rigid(last * motion * motion)}) {
-        AlignResult r = coarseToFine(scan_body, seed, 2.0);
-        if (r.converged && r.residuals > res.residuals) res = r;
+        AlignResult r = coarseToFine(scan_body, seed, 2.0, 2.0);
+        if (r.converged && r.residuals > res.residuals) {
+          res = r;
+          prior_widen_ = 2.0;
+        }
       }
       frac = double(res.residuals) / double(scan_body.size());
     }
@@ -197,13 +211,15 @@ ScanResult LidarOdometry::alignFrom(const std::vector<Eigen::Vector3d>& scan_bod
 }
 
 AlignResult LidarOdometry::coarseToFine(const std::vector<Eigen::Vector3d>& scan, const Eigen::Isometry3d& T_start,
-                                        double widen) {
+                                        double widen, double prior_widen) {
   Eigen::Isometry3d T = T_start;
   AlignSettings a = s_.align;
   a.max_iterations = std::min(s_.align.max_iterations, s_.coarse_iterations);
   a.converged_rotation_rad = 100 * s_.align.converged_rotation_rad;
   a.converged_translation_m = 100 * s_.align.converged_translation_m;
   const std::size_t L = coarse_matchers_.size();
+  const PosePrior prior = motionPrior(prior_center_, prior_widen);
+  const PosePrior* prior_ptr = hasMotionPrior() ? &prior : nullptr;
   for (std::size_t l = 0; l < L; ++l) {
     const double f = widen * double(std::size_t{1} << (L - l));
     a.prior_rotation_sigma_rad = s_.align.prior_rotation_sigma_rad * f;
@@ -211,7 +227,7 @@ AlignResult LidarOdometry::coarseToFine(const std::vector<Eigen::Vector3d>& scan
     // A level whose last normal equations were degenerate moved the pose on nothing (a coarse
     // voxel can hold two surfaces where a fine one holds one, and then hardly any coarse voxel
     // has a plane): keep the pose it started from. The test is the one that flags a scan unsure.
-    const AlignResult level = alignToMap(*coarse_matchers_[l], sparse_, noise_, T, a, residuals_);
+    const AlignResult level = alignToMap(*coarse_matchers_[l], sparse_, noise_, T, a, residuals_, prior_ptr);
     if (level.residuals >= 6 && level.relative_min_information >= s_.unsure_relative_information)
       T = level.T_world_body;
   }
@@ -220,7 +236,7 @@ AlignResult LidarOdometry::coarseToFine(const std::vector<Eigen::Vector3d>& scan
   // centimetre by 0.9 m and 8°. The fine map is the judge: if it explains fewer points at the
   // coarse result than at the start, the fine level starts from the start.
   if (L > 0 && fineSupport(T) < fineSupport(T_start)) T = T_start;
-  return alignToMap(*fine_matcher_, scan, noise_, T, fineSettings(widen), residuals_);
+  return alignToMap(*fine_matcher_, scan, noise_, T, fineSettings(widen), residuals_, prior_ptr);
 }
 
 }  // namespace vmpp_examples

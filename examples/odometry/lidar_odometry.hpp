@@ -11,12 +11,18 @@
 // map judges the coarse result: the fine level starts from whichever of the prediction and the
 // coarse result it explains more points at.
 //
+// Why a motion prior: the prediction enters every alignment as a Gaussian of the offset a body
+// accelerating at a few m/s² and rad/s² reaches in one scan period (LidarOdometrySettings::
+// prior_acceleration_mps2), so that a direction the map leaves weak or ambiguous keeps to the
+// motion instead of following the noise, while a well-constrained pose is the map's.
+//
 // Why re-initialisation: when even the coarse basin is missed (a sudden turn after a slow scan) the
 // alignment ends with a low inlier fraction or without converging. Then the scan is aligned again from
-// two further seeds — no motion and doubled motion — with doubled prior uncertainty, and the result
-// with most inliers is kept. The scan is reported as retried, and as unsure when the result is still
-// poor (few inliers, no convergence, or a degenerate information matrix), or when the pose leaves
-// constant velocity by more than a body can accelerate in one scan period (a slip).
+// two further seeds — no motion and doubled motion — with doubled prior uncertainty (the gate's, and
+// the motion prior's, which stays at the prediction), and the result with most inliers is kept.
+// The scan is reported as retried, and as unsure when the result is still poor (few inliers, no
+// convergence, or a degenerate information matrix), or when the pose leaves constant velocity by
+// more than a body can accelerate in one scan period (a slip).
 //
 // For sweeps whose points carry their times, alignSweep() then solves the sweep's start and end
 // poses with its points (sweep_aligner.hpp), so that the de-skew follows the motion found, and
@@ -80,8 +86,9 @@ struct LidarOdometrySettings {
   /// A scan is also reported unsure below this inlier fraction or this relative minimum information.
   double unsure_inlier_fraction = 0.2;
   double unsure_relative_information = 1e-4;
-  /// Motion plausibility. An aligned pose that leaves the constant-velocity extrapolation of the last
-  /// two poses by more than a body accelerating at max_acceleration_mps2 (or max_angular_acceleration_radps2)
+  /// Motion plausibility. An aligned pose that leaves the constant-velocity extrapolation
+  /// (LidarOdometry::lastMotion: of the last two poses, or of the two before an implausible last
+  /// one) by more than a body accelerating at max_acceleration_mps2 (or max_angular_acceleration_radps2)
   /// for one scan_period_s can reach, 0.5·a·T² (0.5·α·T²), is reported unsure (ScanResult::
   /// implausible_motion): either this pose or the last one is off. Both bounds are physical, not fitted
   /// to a dataset: 40 m/s² (about 4 g) and 100 rad/s² are beyond what a car, a ground robot, a walking
@@ -97,6 +104,23 @@ struct LidarOdometrySettings {
   double scan_period_s = 0.1;
   double max_acceleration_mps2 = 40.0;
   double max_angular_acceleration_radps2 = 100.0;
+  /// Motion prior. Every alignment (coarse levels, fine level, and the sweep's end pose in
+  /// alignSweep) minimises the point-to-plane residuals plus the deviation from the prediction, a
+  /// Gaussian (PosePrior) with 1σ 0.5·a·T² in position and 0.5·α·T² in rotation, T = scan_period_s:
+  /// the offset off constant velocity that a body accelerating at these rates for one period
+  /// reaches. At 10 Hz the defaults give 2 cm and 1.1°, at 2 Hz 0.5 m and 29°. Where the map
+  /// constrains the pose, the points' information outweighs it by orders of magnitude (a room's
+  /// corner: the result moves by less than 0.1 mm and 0.001°, tests/examples/test_pose_prior.cpp);
+  /// where the map leaves a direction weak, the pose keeps to the motion there instead of the
+  /// noise. Without it, measured on the simulator (README, "vmpp_lo on the simulator"), the
+  /// rosette's first aligned sweep in the square corridor turned 97° about the optical axis (the
+  /// view nearly the same turned by 90°), and `dynamic` had 39 steps more than 5 cm or 1° off
+  /// the truth, 16 with it. A retry (another start, as the prediction may be wrong) keeps the
+  /// prior at the prediction with twice the sigmas. The first alignment's prediction is no motion
+  /// (align(scan) has no velocity yet): the sensor is taken to start from rest; pass a prediction
+  /// (align(scan, T)) when it does not. 0 for both turns the prior off (the map alone decides).
+  double prior_acceleration_mps2 = 4.0;
+  double prior_angular_acceleration_radps2 = 4.0;
   /// Trace admission (insertSweep), for a scanner that draws one trace across its field of view,
   /// such as a rosette (Livox). In one sweep such a trace crosses most fine voxels once, as a curve:
   /// the plane fitted to one curve (spread across it by nothing but range noise) is free to turn
@@ -142,6 +166,11 @@ struct LidarOdometrySettings {
     if (!(max_angular_acceleration_radps2 >= 0.0) || !std::isfinite(max_angular_acceleration_radps2))
       throw std::invalid_argument(
           "LidarOdometrySettings::max_angular_acceleration_radps2 must be finite and >= 0 (0: no test)");
+    if (!(prior_acceleration_mps2 >= 0.0) || !std::isfinite(prior_acceleration_mps2))
+      throw std::invalid_argument("LidarOdometrySettings::prior_acceleration_mps2 must be finite and >= 0 (0: no prior)");
+    if (!(prior_angular_acceleration_radps2 >= 0.0) || !std::isfinite(prior_angular_acceleration_radps2))
+      throw std::invalid_argument(
+          "LidarOdometrySettings::prior_angular_acceleration_radps2 must be finite and >= 0 (0: no prior)");
     if (!(trace_gap > 0.0 && trace_gap < 1.0))
       throw std::invalid_argument("LidarOdometrySettings::trace_gap must be in (0, 1), a fraction of the sweep");
     if (trace_wait_sweeps < 1) throw std::invalid_argument("LidarOdometrySettings::trace_wait_sweeps must be >= 1");
@@ -161,8 +190,8 @@ struct ScanResult {
   /// The alignment is doubtful: alignment_failed, implausible_motion, or the scan was retried and its
   /// inlier fraction is still below retry_inlier_ratio × the median so far.
   bool unsure = false;
-  /// The pose is further from the constant-velocity extrapolation of the last two poses than the
-  /// settings' accelerations allow in one scan period (LidarOdometrySettings::max_acceleration_mps2).
+  /// The pose is further from the constant-velocity extrapolation (LidarOdometry::lastMotion) than
+  /// the settings' accelerations allow in one scan period (LidarOdometrySettings::max_acceleration_mps2).
   bool implausible_motion = false;
   /// The alignment itself failed: no convergence, an inlier fraction under unsure_inlier_fraction,
   /// or a degenerate information matrix (or an empty scan). A motion found without it is worth
@@ -232,10 +261,19 @@ class LidarOdometry {
   /// Points waiting for a second trace (trace_admission), over all voxels.
   std::size_t waitingPoints() const { return waiting_points_; }
 
-  /// Motion between the last two poses, T_world_prev⁻¹·T_world_last (identity before the second
-  /// scan): what constant velocity predicts for the next scan.
+  /// What constant velocity predicts for the next scan: the motion between the last two poses,
+  /// T_world_prev⁻¹·T_world_last (identity before the second scan) — unless the last pose was
+  /// implausible (ScanResult::implausible_motion), when it is the step before that one. A pose
+  /// that leaves constant velocity further than the platform can accelerate is a jump of the
+  /// estimate, a slip or its correction, not a velocity: taken as one, the motion prior
+  /// (prior_acceleration_mps2) carries it on, scan after scan, where the map leaves the direction
+  /// weak. Measured on the simulator: the rosette street, seed 3, corrected a 0.5 m slide in its
+  /// second second, carried the correction on as 3.5 m/s and ended 4.4 m off (ATE 0.95 m); with
+  /// the step before, 0.70 m (ATE 0.080 m). The motion test (implausibleMotion) uses the same.
   Eigen::Isometry3d lastMotion() const {
-    return poses_.size() >= 2 ? poses_[poses_.size() - 2].inverse() * poses_.back() : Eigen::Isometry3d::Identity();
+    const std::size_t n = poses_.size();
+    if (n >= 3 && implausible_.back()) return poses_[n - 3].inverse() * poses_[n - 2];
+    return n >= 2 ? poses_[n - 2].inverse() * poses_.back() : Eigen::Isometry3d::Identity();
   }
 
   const vmpp::VoxelMapd& map() const { return *fine_; }
@@ -279,8 +317,8 @@ class LidarOdometry {
                  (out.retried && lowInlierFraction(out.inlier_fraction));
   }
 
-  /// T_world_body leaves the constant-velocity extrapolation of the last two poses by more than
-  /// 0.5·a·T² in position or 0.5·α·T² in rotation (the settings' bounds; see scan_period_s).
+  /// T_world_body leaves the constant-velocity extrapolation (lastMotion) by more than 0.5·a·T² in
+  /// position or 0.5·α·T² in rotation (the settings' bounds; see scan_period_s).
   bool implausibleMotion(const Eigen::Isometry3d& T_world_body) const {
     if (poses_.size() < 2) return false;
     const Eigen::Isometry3d off = rigid(poses_.back() * lastMotion()).inverse() * T_world_body;
@@ -307,7 +345,18 @@ class LidarOdometry {
     return fine;
   }
 
-  AlignResult coarseToFine(const std::vector<Eigen::Vector3d>& scan, const Eigen::Isometry3d& T_start, double widen);
+  AlignResult coarseToFine(const std::vector<Eigen::Vector3d>& scan, const Eigen::Isometry3d& T_start, double widen,
+                           double prior_widen = 1.0);
+
+  /// The motion prior about T_center (the prediction), its sigmas times widen; use it only when
+  /// hasMotionPrior().
+  PosePrior motionPrior(const Eigen::Isometry3d& T_center, double widen) const {
+    const double half_T2 = 0.5 * s_.scan_period_s * s_.scan_period_s * widen;
+    return PosePrior::fromSigmas(T_center, s_.prior_angular_acceleration_radps2 * half_T2,
+                                 s_.prior_acceleration_mps2 * half_T2);
+  }
+  /// Whether motionPrior adds anything.
+  bool hasMotionPrior() const { return s_.prior_acceleration_mps2 > 0 || s_.prior_angular_acceleration_radps2 > 0; }
 
   LidarOdometrySettings s_;
   vmpp::PointNoiseModeld noise_;
@@ -316,7 +365,12 @@ class LidarOdometry {
   std::vector<std::unique_ptr<vmpp::VoxelMapd>> coarse_;
   std::vector<std::unique_ptr<vmpp::PointToPlaneMatcher<double>>> coarse_matchers_;
   std::vector<Eigen::Isometry3d> poses_;
+  std::vector<bool> implausible_;  ///< ScanResult::implausible_motion of each of poses_
   Eigen::Matrix<double, 6, 6> last_covariance_ = Eigen::Matrix<double, 6, 6>::Zero();  ///< of poses_.back()
+  /// The motion prior's centre (the last alignFrom's prediction) and the widening its kept result
+  /// had (2 after a retry), for alignSweep.
+  Eigen::Isometry3d prior_center_ = Eigen::Isometry3d::Identity();
+  double prior_widen_ = 1.0;
   std::vector<double> fractions_;
   std::vector<Eigen::Vector3d> sparse_;
   std::vector<vmpp::PointToPlaneResidual<double>> residuals_;  ///< match buffer, reused by every alignment

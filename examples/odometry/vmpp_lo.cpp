@@ -134,6 +134,15 @@ int main(int argc, char** argv) {
                  "the same for the rotation, rad/s^2 (0: no test)")
       ->check(CLI::NonNegativeNumber)
       ->capture_default_str();
+  app.add_option("--prior-acceleration", lo.prior_acceleration_mps2,
+                 "motion prior: each alignment is tied to the constant-velocity prediction with 1 sigma = what this "
+                 "acceleration reaches in one scan period, m/s^2 (0 for both: no prior)")
+      ->check(CLI::NonNegativeNumber)
+      ->capture_default_str();
+  app.add_option("--prior-angular-acceleration", lo.prior_angular_acceleration_radps2,
+                 "the same for the rotation, rad/s^2")
+      ->check(CLI::NonNegativeNumber)
+      ->capture_default_str();
   std::string trace_admission = "auto";
   app.add_option("--trace-admission", trace_admission,
                  "with per-point times and the continuous de-skew: a voxel's points wait outside the map until a "
@@ -232,9 +241,9 @@ int main(int argc, char** argv) {
         return std::vector<Eigen::Vector3d>(pts.begin(), pts.end());
       };
       ms_down.push_back(0.0);
-      // De-skew (per-point times only): first by the motion of the last two poses; then either the
-      // sweep's start and end are solved with its points (continuous), or it is de-skewed again by
-      // the motion each pass of alignment gives (passes).
+      // De-skew (per-point times only): first by the constant-velocity motion (LidarOdometry::
+      // lastMotion); then either the sweep's start and end are solved with its points (continuous),
+      // or it is de-skewed again by the motion each pass of alignment gives (passes).
       const bool deskew = !dt_s.empty() && period_s > 0;
       const bool continuous = deskew && deskew_mode == "continuous";
       const auto& poses = odom.poses();
@@ -347,6 +356,8 @@ int main(int argc, char** argv) {
        << ", \"peak_rss_mb\": " << double(ru.ru_maxrss) / 1024.0 << ", \"fathers\": " << st.fathers
        << ", \"planar_voxels\": " << st.planar_voxels << ", \"unsure_scans\": " << unsure << ", \"retried_scans\": " << retried
        << ", \"implausible_motion_scans\": " << implausible << ", \"scan_period_s\": " << lo.scan_period_s
+       << ", \"prior_acceleration_mps2\": " << lo.prior_acceleration_mps2
+       << ", \"prior_angular_acceleration_radps2\": " << lo.prior_angular_acceleration_radps2
        << ", \"trace_admission\": " << (lo.trace_admission ? "true" : "false") << ", \"waiting_points\": " << odom.waitingPoints()
        << ", \"static_scans\": " << static_scans << ", \"threads\": " << lo.threads << ", \"change_detection\": " << map_settings.change_hits
        << ", \"reopened_voxels\": " << reopened << ", \"restarted_voxels\": " << restarted << ", \"merging\": " << (no_merging ? "false" : "true") << ", \"fusion\": \"" << fusion << "\"";

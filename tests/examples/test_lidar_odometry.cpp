@@ -351,9 +351,11 @@ Eigen::Isometry3d jumpBy(const Eigen::Vector3d& t_m, double yaw_deg) {
 // velocity. Here the LiDAR appears to jump sideways within one scan: 0.5 m is reported unsure
 // (implausible_motion), 0.1 m is not; the same 0.5 m at a 0.5 s scan period (5 m allowed) is not,
 // nor with the test off. The rotation bound likewise, at 20 rad/s² (5.7° at 10 Hz): a 10° yaw jump
-// is flagged, 3° is not. The poses themselves are the alignment's, right to the jump.
+// is flagged, 3° is not. The poses themselves are the alignment's, right to the jump, with the
+// motion prior on (2 cm and 1.1° at 10 Hz): the map outweighs it. Once the jumped pose is in,
+// constant velocity takes the step before it (LidarOdometry::lastMotion).
 TEST_CASE("LidarOdometry: a pose off constant velocity by more than the platform can accelerate is unsure", "[lidar_odometry][sim]") {
-  const Scans& s = streetScans(9);
+  const Scans& s = streetScans(10);
   vmpp_examples::LidarOdometrySettings slow_scans, no_test, tight_rotation;
   slow_scans.scan_period_s = 0.5;
   no_test.max_acceleration_mps2 = 0.0;
@@ -403,6 +405,24 @@ TEST_CASE("LidarOdometry: a pose off constant velocity by more than the platform
   bad = {};
   bad.max_angular_acceleration_radps2 = std::numeric_limits<double>::quiet_NaN();
   CHECK_THROWS_WITH(vmpp_examples::LidarOdometry(bad), Catch::Contains("max_angular_acceleration_radps2"));
+  bad = {};
+  bad.prior_acceleration_mps2 = -1.0;
+  CHECK_THROWS_WITH(vmpp_examples::LidarOdometry(bad), Catch::Contains("prior_acceleration_mps2"));
+  bad = {};
+  bad.prior_angular_acceleration_radps2 = std::numeric_limits<double>::infinity();
+  CHECK_THROWS_WITH(vmpp_examples::LidarOdometry(bad), Catch::Contains("prior_angular_acceleration_radps2"));
+
+  // An implausible pose is a jump, not a velocity: once it is in, constant velocity predicts the
+  // step before it; once a plausible pose follows, the last step again.
+  const Eigen::Isometry3d step_before = odom.lastMotion();
+  CHECK(odom.insert(seenAfterJump(s, 8, far), r_far).implausible_motion);
+  const auto& P = odom.poses();
+  const Eigen::Isometry3d jump_step = P[P.size() - 2].inverse() * P.back();
+  CHECK((jump_step.translation() - step_before.translation()).norm() > 0.4);
+  CHECK(odom.lastMotion().isApprox(step_before, 1e-12));
+  const auto r9 = odom.process(seenAfterJump(s, 9, far));  // the LiDAR carries on from the jumped pose
+  CHECK_FALSE(r9.implausible_motion);
+  CHECK(odom.lastMotion().isApprox(P[P.size() - 2].inverse() * P.back(), 1e-12));
 }
 
 namespace {
