@@ -106,6 +106,7 @@ ScanResult LidarOdometry::insert(const std::vector<Eigen::Vector3d>& scan_body, 
   aligned.ms_insert = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t_insert).count();
   poses_.push_back(aligned.T_world_body);
   implausible_.push_back(aligned.implausible_motion);
+  unsure_.push_back(aligned.unsure);
   last_covariance_ = aligned.covariance;
   return aligned;
 }

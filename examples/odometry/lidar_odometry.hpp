@@ -88,8 +88,8 @@ struct LidarOdometrySettings {
   double unsure_relative_information = 1e-4;
   /// Motion plausibility. An aligned pose that leaves the constant-velocity extrapolation
   /// (LidarOdometry::lastMotion: of the last two poses, or of the two before an implausible last
-  /// one) by more than a body accelerating at max_acceleration_mps2 (or max_angular_acceleration_radps2)
-  /// for one scan_period_s can reach, 0.5·a·T² (0.5·α·T²), is reported unsure (ScanResult::
+  /// one that followed a sure one) by more than a body accelerating at max_acceleration_mps2 (or
+  /// max_angular_acceleration_radps2) for one scan_period_s can reach, 0.5·a·T² (0.5·α·T²), is reported unsure (ScanResult::
   /// implausible_motion): either this pose or the last one is off. Both bounds are physical, not fitted
   /// to a dataset: 40 m/s² (about 4 g) and 100 rad/s² are beyond what a car, a ground robot, a walking
   /// person or a multicopter sustains over a scan; at 10 Hz they allow 0.2 m and 29° off constant
@@ -263,16 +263,19 @@ class LidarOdometry {
 
   /// What constant velocity predicts for the next scan: the motion between the last two poses,
   /// T_world_prev⁻¹·T_world_last (identity before the second scan) — unless the last pose was
-  /// implausible (ScanResult::implausible_motion), when it is the step before that one. A pose
-  /// that leaves constant velocity further than the platform can accelerate is a jump of the
-  /// estimate, a slip or its correction, not a velocity: taken as one, the motion prior
-  /// (prior_acceleration_mps2) carries it on, scan after scan, where the map leaves the direction
-  /// weak. Measured on the simulator: the rosette street, seed 3, corrected a 0.5 m slide in its
-  /// second second, carried the correction on as 3.5 m/s and ended 4.4 m off (ATE 0.95 m); with
-  /// the step before, 0.70 m (ATE 0.080 m). The motion test (implausibleMotion) uses the same.
+  /// implausible (ScanResult::implausible_motion) and the one before it was sure, when it is the
+  /// step before. A pose that leaves constant velocity further than the platform can accelerate is
+  /// a jump of the estimate, a slip or its correction, not a velocity: taken as one, the motion
+  /// prior (prior_acceleration_mps2) carries it on, scan after scan, where the map leaves the
+  /// direction weak. Measured on the simulator: the rosette street, seed 3, corrected a 0.5 m slide
+  /// in its second second, carried the correction on as 3.5 m/s and ended 4.4 m off (ATE 0.95 m);
+  /// with the step before, 0.70 m (ATE 0.080 m). When the pose before the jump was itself unsure,
+  /// the step into it is likely the slip that the jump corrects, and the last step is kept: taking
+  /// the step before there too lost the street with --deskew passes (449 m against 0.053 m). The
+  /// motion test (implausibleMotion) uses the same prediction.
   Eigen::Isometry3d lastMotion() const {
     const std::size_t n = poses_.size();
-    if (n >= 3 && implausible_.back()) return poses_[n - 3].inverse() * poses_[n - 2];
+    if (n >= 3 && implausible_.back() && !unsure_[n - 2]) return poses_[n - 3].inverse() * poses_[n - 2];
     return n >= 2 ? poses_[n - 2].inverse() * poses_.back() : Eigen::Isometry3d::Identity();
   }
 
@@ -365,7 +368,7 @@ class LidarOdometry {
   std::vector<std::unique_ptr<vmpp::VoxelMapd>> coarse_;
   std::vector<std::unique_ptr<vmpp::PointToPlaneMatcher<double>>> coarse_matchers_;
   std::vector<Eigen::Isometry3d> poses_;
-  std::vector<bool> implausible_;  ///< ScanResult::implausible_motion of each of poses_
+  std::vector<bool> implausible_, unsure_;  ///< ScanResult::implausible_motion and unsure of each of poses_
   Eigen::Matrix<double, 6, 6> last_covariance_ = Eigen::Matrix<double, 6, 6>::Zero();  ///< of poses_.back()
   /// The motion prior's centre (the last alignFrom's prediction) and the widening its kept result
   /// had (2 after a retry), for alignSweep.

@@ -353,7 +353,8 @@ Eigen::Isometry3d jumpBy(const Eigen::Vector3d& t_m, double yaw_deg) {
 // nor with the test off. The rotation bound likewise, at 20 rad/s² (5.7° at 10 Hz): a 10° yaw jump
 // is flagged, 3° is not. The poses themselves are the alignment's, right to the jump, with the
 // motion prior on (2 cm and 1.1° at 10 Hz): the map outweighs it. Once the jumped pose is in,
-// constant velocity takes the step before it (LidarOdometry::lastMotion).
+// constant velocity takes the step before it (LidarOdometry::lastMotion), unless the pose before
+// the jump was unsure.
 TEST_CASE("LidarOdometry: a pose off constant velocity by more than the platform can accelerate is unsure", "[lidar_odometry][sim]") {
   const Scans& s = streetScans(10);
   vmpp_examples::LidarOdometrySettings slow_scans, no_test, tight_rotation;
@@ -423,6 +424,20 @@ TEST_CASE("LidarOdometry: a pose off constant velocity by more than the platform
   const auto r9 = odom.process(seenAfterJump(s, 9, far));  // the LiDAR carries on from the jumped pose
   CHECK_FALSE(r9.implausible_motion);
   CHECK(odom.lastMotion().isApprox(P[P.size() - 2].inverse() * P.back(), 1e-12));
+
+  // When the pose before the jump was itself unsure, the step into it is the likely slip that the
+  // jump corrects: the last step stays the prediction.
+  vmpp_examples::LidarOdometry doubted;
+  doubted.insert(s.dense[0], doubted.align(s.dense[0]));
+  for (std::size_t k = 1; k < 8; ++k) doubted.process(s.sparse[k]);
+  vmpp_examples::ScanResult r8 = doubted.align(s.sparse[8]);
+  r8.unsure = true;  // as if the alignment had doubted it
+  doubted.insert(s.sparse[8], r8);
+  const auto r9_far = doubted.align(seenAfterJump(s, 9, far));
+  CHECK(r9_far.implausible_motion);
+  doubted.insert(seenAfterJump(s, 9, far), r9_far);
+  const auto& Q = doubted.poses();
+  CHECK(doubted.lastMotion().isApprox(Q[Q.size() - 2].inverse() * Q.back(), 1e-12));
 }
 
 namespace {
