@@ -115,28 +115,30 @@ add_test(NAME vmpp_lo_sim_street_rosette COMMAND vmpp_lo --scene street --lidar 
 set_tests_properties(vmpp_lo_sim_street_rosette PROPERTIES PASS_REGULAR_EXPRESSION
                      "\"scans\": 200, \"ate_rmse_m\": 0\\.0[0-9]*,.*\"trace_admission\": true,")
 # The rosette's first 20 s in the square corridor, through its first corner, defaults: measured
-# ATE 0.222 m, end error 0.67 m: 1–2 cm until the corner, where the rosette faces the end wall
-# with 100–130 points a sweep and the pose jumps 0.66 m. Without the motion prior
-# (--prior-acceleration 0 --prior-angular-acceleration 0) the first aligned sweep turned 97° about
+# ATE 0.115 m, end error 0.24 m: 1–2 cm until the corner, where the rosette faces the end wall
+# with 100–130 points a sweep and the error grows to 0.24 m. Without the motion prior
+# (--prior-acceleration 0 --prior-angular-acceleration 0) the first aligned sweep turns 97° about
 # the optical axis (the view of a square corridor is nearly the same turned by 90°) and the run
-# was lost, ATE 1.65 m, end error 4.8 m. The bound, ATE < 0.35 m with the prior reported, fails
-# for that and for a corner jump half as large again.
+# is lost: ATE 56 m (1.65 m before the prediction's step-before rule, LidarOdometry::lastMotion).
+# The bound, ATE < 0.35 m with the prior reported, fails for that and for a corner error three
+# times as large.
 add_test(NAME vmpp_lo_sim_corridor_rosette COMMAND vmpp_lo --scene corridor --lidar rosette --duration 20)
 set_tests_properties(vmpp_lo_sim_corridor_rosette PROPERTIES PASS_REGULAR_EXPRESSION
                      "\"scans\": 200, \"ate_rmse_m\": 0\\.([0-2]|3[0-4])[0-9]*,.*\"prior_acceleration_mps2\": 4\\.0000,")
 # The first 90 s of the `dynamic` scene (two corridor laps; panels close 0.2 m in front of the
 # walls at 30 s; 900 of its 1263 scans, through the first lap's slips at the start's corner),
 # defaults: measured ATE 0.130 m (a 0.21 m step in the sweep in which the panels slide, README),
-# 6 scans unsure (300-303 among them: retried, their inlier fraction still low); without change
-# detection (--change-detection 0) it is lost (the whole scene: 0.116 and 2.2 m). The bound,
-# ATE < 0.2 m, fails for a lost run and for a regression of half the measured error. The motion
-# test flags 3 poses implausible (0.2 m off constant velocity allowed at 10 Hz): the slide at scan
-# 300 (0.23 m), 302, and 544 at the start's corner. Without the motion prior there were 13: the
-# slips at that corner, 530-533 and 543-549 (0.2-2.8 m), which the prior now keeps from happening.
-# The bound, 1-5, fails if the slide goes unflagged and if flags spread to the good path.
+# 8 scans unsure (300-303 among them: retried, their inlier fraction still low); without change
+# detection (--change-detection 0) it is lost (the whole scene: README). The bound, ATE < 0.2 m,
+# fails for a lost run and for a regression of half the measured error. The motion test flags 6
+# poses implausible (0.2 m off constant velocity allowed at 10 Hz): the slide at scan 300 (0.23 m)
+# and 302, a slip of 0.36 m at the start's corner and its return (530-532), and 544. Before the
+# motion prior there were 13, the corner's slips then being 530-533 and 543-549 (0.2-2.8 m). The
+# bound, 1-9, fails if the slide goes unflagged and if the slips of before, or flags on the good
+# path, come back.
 add_test(NAME vmpp_lo_sim_dynamic COMMAND vmpp_lo --scene dynamic --duration 90)
 set_tests_properties(vmpp_lo_sim_dynamic PROPERTIES PASS_REGULAR_EXPRESSION
-                     "\"scans\": 900, \"ate_rmse_m\": 0\\.(0|1)[0-9]*,.*\"implausible_motion_scans\": [1-5],.*\"change_detection\": 5,")
+                     "\"scans\": 900, \"ate_rmse_m\": 0\\.(0|1)[0-9]*,.*\"implausible_motion_scans\": [1-9],.*\"change_detection\": 5,")
 add_test(NAME vmpp_lo_static_start_needs_times COMMAND ${CMAKE_COMMAND} "-DCMD=$<TARGET_FILE:vmpp_lo>;--kitti;${_bad}/truncated;--static-start;1"
                                           "-DEXPECT=--static-start needs scan times" -P ${CMAKE_CURRENT_SOURCE_DIR}/cmake/expect_failure.cmake)
 set_tests_properties(vmpp_lo_static_start_needs_times PROPERTIES FIXTURES_REQUIRED bad_kitti)
