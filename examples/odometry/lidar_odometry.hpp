@@ -89,18 +89,19 @@ struct LidarOdometrySettings {
   /// Motion plausibility. An aligned pose that leaves the constant-velocity extrapolation
   /// (LidarOdometry::lastMotion: of the last two poses, or of the two before an implausible last
   /// one that followed a sure one) by more than a body accelerating at max_acceleration_mps2 (or
-  /// max_angular_acceleration_radps2) for one scan_period_s can reach, 0.5·a·T² (0.5·α·T²), is reported unsure (ScanResult::
-  /// implausible_motion): either this pose or the last one is off. Both bounds are physical, not fitted
-  /// to a dataset: 40 m/s² (about 4 g) and 100 rad/s² are beyond what a car, a ground robot, a walking
-  /// person or a multicopter sustains over a scan; at 10 Hz they allow 0.2 m and 29° off constant
-  /// velocity, at 2 Hz 5 m and 716° (no test). scan_period_s is the time between consecutive scans;
-  /// 0 for either bound turns that test off. The extrapolation assumes that period between every
-  /// two scans: after a dropped scan the pose is a whole step off it (at 10 m/s and 10 Hz, 1 m) and
-  /// is flagged, as the constant-velocity prediction is then that far off too. The test needs two
-  /// earlier poses; it does not change any pose. Measured on the simulator (README, "vmpp_lo on the
-  /// simulator"): the slips of `dynamic` end 0.23–2.8 m off constant velocity; a step right after a
-  /// good one at most 0.095 m and 7.7° off in any scene, and the true paths themselves 0.027 m and
-  /// 8.4° (the corridor's corners).
+  /// max_angular_acceleration_radps2) for one scan_period_s can reach, 0.5·a·T² (0.5·α·T²), is
+  /// reported unsure (ScanResult::implausible_motion): either this pose or the last one is off.
+  /// Both bounds are physical, not fitted to a dataset: 40 m/s² (about 4 g) and 100 rad/s² are
+  /// beyond what a car, a ground robot, a walking person or a multicopter sustains over a scan; at
+  /// 10 Hz they allow 0.2 m and 29° off constant velocity, at 2 Hz 5 m and 716° (no test).
+  /// scan_period_s is the time between consecutive scans; 0 for either bound turns that test off.
+  /// The extrapolation assumes that period between every two scans: after a dropped scan the pose
+  /// is a whole step off it (at 10 m/s and 10 Hz, 1 m) and is flagged, as the constant-velocity
+  /// prediction is then that far off too. The test needs two earlier poses; it does not change any
+  /// pose. Measured on the simulator before the motion prior (README, "vmpp_lo on the
+  /// simulator"): the slips of `dynamic`
+  /// end 0.23–2.8 m off constant velocity; a step right after a good one at most 0.095 m and 7.7°
+  /// off in any scene, and the true paths themselves 0.027 m and 8.4° (the corridor's corners).
   double scan_period_s = 0.1;
   double max_acceleration_mps2 = 40.0;
   double max_angular_acceleration_radps2 = 100.0;
@@ -115,7 +116,7 @@ struct LidarOdometrySettings {
   /// noise. Without it, measured on the simulator (README, "vmpp_lo on the simulator"), the
   /// rosette's first aligned sweep in the square corridor turned 97° about the optical axis (the
   /// view nearly the same turned by 90°), and `dynamic` had 39 steps more than 5 cm or 1° off
-  /// the truth, 16 with it. A retry (another start, as the prediction may be wrong) keeps the
+  /// the truth, 20 with it. A retry (another start, as the prediction may be wrong) keeps the
   /// prior at the prediction with twice the sigmas. The first alignment's prediction is no motion
   /// (align(scan) has no velocity yet): the sensor is taken to start from rest; pass a prediction
   /// (align(scan, T)) when it does not. 0 for both turns the prior off (the map alone decides).

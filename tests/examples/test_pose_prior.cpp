@@ -35,7 +35,8 @@ Vec6 priorResidual(const vmpp_examples::PosePrior& p, const Eigen::Isometry3d& T
 Eigen::Isometry3d randomPose(std::mt19937& rng, double max_angle_rad, double max_m) {
   std::uniform_real_distribution<double> u(-1.0, 1.0);
   Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
-  T.linear() = vmpp::so3Exp<double>(max_angle_rad * std::abs(u(rng)) * Eigen::Vector3d(u(rng), u(rng), u(rng)).normalized());
+  const Eigen::Vector3d axis = Eigen::Vector3d(u(rng), u(rng), u(rng)).normalized();
+  T.linear() = vmpp::so3Exp<double>(max_angle_rad * std::abs(u(rng)) * axis);
   T.translation() = max_m * Eigen::Vector3d(u(rng), u(rng), u(rng));
   return T;
 }
@@ -44,7 +45,8 @@ Eigen::Isometry3d randomPose(std::mt19937& rng, double max_angle_rad, double max
 std::vector<Eigen::Vector3d> floorSeenFrom(const Eigen::Isometry3d& T_world_body, int n) {
   std::vector<Eigen::Vector3d> out;
   for (int i = -n; i < n; ++i)
-    for (int j = -n; j < n; ++j) out.push_back(T_world_body.inverse() * Eigen::Vector3d(0.1 * i + 0.05, 0.1 * j + 0.05, 0.0));
+    for (int j = -n; j < n; ++j)
+      out.push_back(T_world_body.inverse() * Eigen::Vector3d(0.1 * i + 0.05, 0.1 * j + 0.05, 0.0));
   return out;
 }
 
@@ -129,7 +131,8 @@ TEST_CASE("alignToMap with a PosePrior: the map sets what it constrains, the pri
   T_start.translation().z() += 0.05;
 
   vmpp_examples::AlignSettings s;
-  for (const Eigen::Isometry3d& M : {freeMove(0.0, 0.0, 0.0), freeMove(0.05, 0.2, -0.1), freeMove(-0.03, -0.15, 0.25)}) {
+  const Eigen::Isometry3d moves[] = {freeMove(0.0, 0.0, 0.0), freeMove(0.05, 0.2, -0.1), freeMove(-0.03, -0.15, 0.25)};
+  for (const Eigen::Isometry3d& M : moves) {
     const Eigen::Isometry3d T_center = M * T_true;  // on the floor: zero residuals there
     const auto prior = vmpp_examples::PosePrior::fromSigmas(T_center, 0.05, 0.1);
     std::vector<vmpp::PointToPlaneResidual<double>> residuals;
