@@ -10,6 +10,7 @@
 
 #include <vmpp/core/so3.hpp>
 
+#include "examples/random_pose.hpp"
 #include "odometry/gauss_newton_aligner.hpp"
 
 namespace pose_prior_test {
@@ -32,14 +33,7 @@ Vec6 priorResidual(const vmpp_examples::PosePrior& p, const Eigen::Isometry3d& T
   return r;
 }
 
-Eigen::Isometry3d randomPose(std::mt19937& rng, double max_angle_rad, double max_m) {
-  std::uniform_real_distribution<double> u(-1.0, 1.0);
-  Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
-  const Eigen::Vector3d axis = Eigen::Vector3d(u(rng), u(rng), u(rng)).normalized();
-  T.linear() = vmpp::so3Exp<double>(max_angle_rad * std::abs(u(rng)) * axis);
-  T.translation() = max_m * Eigen::Vector3d(u(rng), u(rng), u(rng));
-  return T;
-}
+using vmpp_test::randomPose;
 
 /// A floor z = 0 sampled every 0.1 m over (2n × 0.1 m)² around the origin, seen from T_world_body.
 std::vector<Eigen::Vector3d> floorSeenFrom(const Eigen::Isometry3d& T_world_body, int n) {

@@ -10,6 +10,7 @@
 #include <vector>
 
 #include "odometry/deskew.hpp"
+#include "examples/random_pose.hpp"
 #include "odometry/gauss_newton_aligner.hpp"
 #include "odometry/lidar_odometry.hpp"
 #include "odometry/sweep_aligner.hpp"
@@ -20,14 +21,7 @@ namespace sweep_test {
 
 constexpr double kPi = 3.14159265358979323846;
 
-Eigen::Isometry3d randomPose(std::mt19937& rng, double max_angle_rad, double max_m) {
-  std::uniform_real_distribution<double> u(-1.0, 1.0);
-  Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
-  const Eigen::Vector3d axis = Eigen::Vector3d(u(rng), u(rng), u(rng)).normalized();
-  T.linear() = vmpp::so3Exp<double>(max_angle_rad * std::abs(u(rng)) * axis);
-  T.translation() = max_m * Eigen::Vector3d(u(rng), u(rng), u(rng));
-  return T;
-}
+using vmpp_test::randomPose;
 
 double angleDeg(const Eigen::Matrix3d& R) { return Eigen::AngleAxisd(R).angle() * 180.0 / kPi; }
 
