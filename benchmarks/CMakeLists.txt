@@ -21,8 +21,11 @@ target_link_libraries(vmpp_bench_match PRIVATE nanoflann::nanoflann)
 if(TARGET vmpp_odometry)
   vmpp_add_benchmark(vmpp_bench_sweep_align bench_sweep_align.cpp)
   target_link_libraries(vmpp_bench_sweep_align PRIVATE vmpp_odometry)
+  # Trace admission and the motion prior, each against the same work without it.
+  vmpp_add_benchmark(vmpp_bench_odometry_options bench_odometry_options.cpp)
+  target_link_libraries(vmpp_bench_odometry_options PRIVATE vmpp_odometry)
 else()
-  message(STATUS "vmpp: examples and tests are off, so the sweep-alignment benchmark is not built")
+  message(STATUS "vmpp: examples and tests are off, so the sweep-alignment and odometry-option benchmarks are not built")
 endif()
 
 if(NOT CMAKE_BUILD_TYPE STREQUAL "Release" AND NOT CMAKE_CONFIGURATION_TYPES)
@@ -36,6 +39,7 @@ if(VMPP_BUILD_TESTS)
   add_test(NAME benchmark_smoke_plane COMMAND vmpp_bench_plane --benchmark_min_time=0.001)
   add_test(NAME benchmark_smoke_match COMMAND vmpp_bench_match --benchmark_min_time=0.001)
   add_test(NAME benchmark_smoke_sweep_align COMMAND vmpp_bench_sweep_align --benchmark_min_time=0.001)
+  add_test(NAME benchmark_smoke_odometry_options COMMAND vmpp_bench_odometry_options --benchmark_min_time=0.001)
   # The face-margin and change-detection builds have no 10^4-point case; their 10^5 ones run. (Every
   # 10^5 case: 17 s of the suite's time, where these take 7 s.)
   add_test(NAME benchmark_smoke_voxel_map
