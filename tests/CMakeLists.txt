@@ -44,7 +44,8 @@ vmpp_add_test(vmpp_test_unit core/test_point_noise_model.cpp core/test_plane.cpp
               map/test_voxel_map.cpp map/test_voxel_map_lifecycle.cpp residual/test_point_to_plane.cpp)
 vmpp_add_test(vmpp_test_examples examples/test_ply_reader.cpp examples/test_pcd_reader.cpp examples/test_datasets.cpp
               examples/test_ieskf.cpp examples/test_voxel_grid.cpp examples/test_lidar_odometry.cpp
-              examples/test_sweep_aligner.cpp examples/test_registration_skew.cpp examples/test_pose_prior.cpp)
+              examples/test_sweep_aligner.cpp examples/test_registration_skew.cpp examples/test_pose_prior.cpp
+              examples/test_shared_plane_covariance.cpp)
 target_include_directories(vmpp_test_examples PRIVATE ${PROJECT_SOURCE_DIR}/examples)
 target_link_libraries(vmpp_test_examples PRIVATE vmpp_odometry)
 file(MAKE_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR}/scratch)

@@ -14,6 +14,8 @@
 #include <vmpp/residual/point_to_plane.hpp>
 #include <vmpp/residual/point_to_plane_parallel.hpp>
 
+#include "odometry/shared_plane_covariance.hpp"
+
 namespace vmpp_examples {
 
 struct AlignSettings {
@@ -30,6 +32,10 @@ struct AlignSettings {
   /// Threads that match the points each iteration (vmpp::matchAllParallel); 1 matches on the
   /// calling thread. The residuals, and so the result, are the same for any count.
   unsigned threads = 1;
+  /// The result's covariance counts the error that the residuals on one plane share
+  /// (shared_plane_covariance.hpp: H⁻¹ M H⁻¹); false gives H⁻¹, which takes each residual's plane
+  /// error as its own and is too small where many points match few planes.
+  bool shared_plane_errors = true;
 };
 
 /// matchAll, on `threads` threads when more than one (same residuals in the same order). The
@@ -89,7 +95,9 @@ struct PosePrior {
 
 struct AlignResult {
   Eigen::Isometry3d T_world_body = Eigen::Isometry3d::Identity();
-  /// [δθ δt]: H⁻¹ of the last step (the pose prior's information included when one is given), or
+  /// [δθ δt]: of the last step, H⁻¹ M H⁻¹ with the errors the residuals of one plane share
+  /// (AlignSettings::shared_plane_errors; H⁻¹ without), the pose prior's information included
+  /// when one is given; or
   /// the prior (AlignSettings' sigmas) when no step was solved (fewer than 6 residuals at the first
   /// iteration, or a singular H).
   Eigen::Matrix<double, 6, 6> covariance = Eigen::Matrix<double, 6, 6>::Identity();
@@ -119,6 +127,24 @@ inline void huberNormalEquations(const std::vector<vmpp::PointToPlaneResidual<do
   }
 }
 
+/// The covariance of the pose huberNormalEquations' H (with `prior_information` added) solves for,
+/// counting the error the residuals of one plane share (SharedPlaneCovariance). False, leaving
+/// `cov` alone, where H is singular.
+inline bool sharedPlanePoseCovariance(const std::vector<vmpp::PointToPlaneResidual<double>>& residuals,
+                                      const Eigen::Matrix<double, 6, 6>& cov_pose, double huber_k,
+                                      const Eigen::Matrix<double, 6, 6>& H,
+                                      const Eigen::Matrix<double, 6, 6>& prior_information,
+                                      Eigen::Matrix<double, 6, 6>& cov) {
+  thread_local SharedPlaneCovariance<6> shared;
+  shared.clear();
+  for (const auto& r : residuals) {
+    const double spread2 = r.variance + (r.J_pose * cov_pose * r.J_pose.transpose())(0, 0);
+    const double z = std::abs(r.h) / std::sqrt(spread2);
+    shared.add(r, r.J_pose, (z <= huber_k ? 1.0 : huber_k / z) / r.variance);
+  }
+  return shared.covariance(H, prior_information, cov);
+}
+
 /// Aligns `cloud_body` to the map from the initial guess T_world_body. `residuals` is the matcher's
 /// output buffer, overwritten every iteration: pass the same vector on every call (a member of the
 /// odometry) and, once it has grown to a scan's size, alignment allocates nothing. With `pose_prior`
@@ -146,16 +172,28 @@ AlignResult alignToMap(const vmpp::PointToPlaneMatcher<double>& matcher, const C
     huberNormalEquations(residuals, cov_gate, s.huber_k, H, g);
     const Eigen::SelfAdjointEigenSolver<Eigen::Matrix<double, 6, 6>> es(H, Eigen::EigenvaluesOnly);
     res.relative_min_information = es.eigenvalues()(0) / es.eigenvalues()(5);
-    if (pose_prior) pose_prior->addTo(res.T_world_body, H, g);
+    Eigen::Matrix<double, 6, 6> prior_information = Eigen::Matrix<double, 6, 6>::Zero();
+    if (pose_prior) {
+      Eigen::Matrix<double, 6, 1> unused = Eigen::Matrix<double, 6, 1>::Zero();
+      pose_prior->addTo(res.T_world_body, prior_information, unused);
+      pose_prior->addTo(res.T_world_body, H, g);
+    }
     const Eigen::LDLT<Eigen::Matrix<double, 6, 6>> ldlt(H);
     const Eigen::Matrix<double, 6, 1> delta = -ldlt.solve(g);
     if (!delta.allFinite()) return res;
+    const bool last = it + 1 == s.max_iterations ||
+                      (delta.head<3>().norm() < s.converged_rotation_rad && delta.tail<3>().norm() < s.converged_translation_m);
+    const Eigen::Matrix<double, 6, 6> cov_gate_used = cov_gate;
     Eigen::Matrix3d R = res.T_world_body.linear() * vmpp::so3Exp<double>(delta.head<3>());
     const Eigen::JacobiSVD<Eigen::Matrix3d> svd(R, Eigen::ComputeFullU | Eigen::ComputeFullV);
     R = svd.matrixU() * svd.matrixV().transpose();  // keep R orthonormal
     res.T_world_body.linear() = R;
     res.T_world_body.translation() += delta.tail<3>();
     res.covariance = ldlt.solve(Eigen::Matrix<double, 6, 6>::Identity());
+    // The returned covariance, at the last iteration: with the shared plane errors (the gate of
+    // the iterations keeps H⁻¹).
+    if (last && s.shared_plane_errors)
+      sharedPlanePoseCovariance(residuals, cov_gate_used, s.huber_k, H, prior_information, res.covariance);
     prior *= 0.25;  // σ halves
     cov_gate = prior + res.covariance;
     if (delta.head<3>().norm() < s.converged_rotation_rad && delta.tail<3>().norm() < s.converged_translation_m) {

@@ -140,7 +140,9 @@ struct LidarOdometrySettings {
   /// alignSweep(): the continuity prior ties the sweep's start to the previous pose with that pose's
   /// covariance plus these (1σ). H⁻¹ of a converged alignment (micrometres) is far tighter than its
   /// real error against the map; these are of that error's size (about 1 mm and 0.02° on the
-  /// simulated scenes). Measured on the simulator (README): looser ties (0.001 rad / 3 mm, 0.01 rad /
+  /// simulated scenes with the spinning LiDAR). The pose covariance now counts the errors the
+  /// points of one plane share (AlignSettings::shared_plane_errors), which is what widens the tie
+  /// where the map is young and sparse (the rosette), not these. Measured on the simulator (README): looser ties (0.001 rad / 3 mm, 0.01 rad /
   /// 3 cm) let the start wander and lose accuracy on the street and the forest.
   double continuity_rotation_sigma_rad = 0.0003;
   double continuity_translation_sigma_m = 0.001;

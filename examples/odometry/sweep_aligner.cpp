@@ -2,6 +2,8 @@
 // compiled once into the vmpp_odometry library.
 #include "odometry/sweep_aligner.hpp"
 
+#include "odometry/shared_plane_covariance.hpp"
+
 namespace vmpp_examples {
 
 SweepAlignResult alignSweepToMap(const vmpp::PointToPlaneMatcher<double>& matcher,
@@ -74,6 +76,12 @@ SweepAlignResult alignSweepToMap(const vmpp::PointToPlaneMatcher<double>& matche
     continuity.addTo(m.begin(), H.topLeftCorner<6, 6>(), g.head<6>());
     if (end_prior) end_prior->addTo(m.end(), H.bottomRightCorner<6, 6>(), g.tail<6>());
 
+    Mat12 prior_information = Mat12::Zero();
+    if (a.shared_plane_errors) {
+      Vec12 unused = Vec12::Zero();
+      continuity.addTo(m.begin(), prior_information.topLeftCorner<6, 6>(), unused.head<6>());
+      if (end_prior) end_prior->addTo(m.end(), prior_information.bottomRightCorner<6, 6>(), unused.tail<6>());
+    }
     const Eigen::LDLT<Mat12> ldlt(H);
     Vec12 delta = -ldlt.solve(g);
     if (!delta.allFinite()) return res;
@@ -86,20 +94,41 @@ SweepAlignResult alignSweepToMap(const vmpp::PointToPlaneMatcher<double>& matche
     const bool flipped = it > 0 && (delta + last_delta).norm() < 0.1 * delta.norm();
     if (small && flipped) delta *= 0.5;
     last_delta = delta;
+    const SweepMotion m_used = m;  // the motion H, the residuals and rotations[] were computed at
     m = m.updated(delta);
     res.end.T_world_body = m.end();
     res.T_world_begin = m.begin();
     const Mat12 cov = ldlt.solve(Mat12::Identity());
-    res.end.covariance = cov.bottomRightCorner<6, 6>();
-    const Eigen::SelfAdjointEigenSolver<Mat6> es(res.end.covariance, Eigen::EigenvaluesOnly);
-    // The end's information is the inverse of its marginal covariance.
-    res.end.relative_min_information = es.eigenvalues()(0) / es.eigenvalues()(5);
-    prior *= 0.25;  // σ halves
-    cov_gate = prior + res.end.covariance;
     const bool below = delta.segment<3>(6).norm() < a.converged_rotation_rad &&
                        delta.segment<3>(9).norm() < a.converged_translation_m &&
                        delta.segment<3>(0).norm() < a.converged_rotation_rad &&
                        delta.segment<3>(3).norm() < a.converged_translation_m;
+    const bool last = below || (small && flipped) || it + 1 == a.max_iterations;
+    // The returned covariance, at the last iteration: with the errors the residuals of one plane
+    // share (shared_plane_covariance.hpp); the gate of the iterations keeps H⁻¹.
+    if (last && a.shared_plane_errors) {
+      thread_local SharedPlaneCovariance<12> shared;
+      shared.clear();
+      for (const auto& r : residuals) {
+        const SweepPoint& sp = sweep[r.point_index];
+        const double spread2 = r.variance + (r.J_pose * cov_gate * r.J_pose.transpose())(0, 0);
+        const double z = std::abs(r.h) / std::sqrt(spread2);
+        const SweepPointRotation& at = rotations[r.point_index];
+        shared.add(r, m_used.residualJacobian(r.normal_world, sp.p_body, sp.s, at.E, at.Jr),
+                   (z <= a.huber_k ? 1.0 : a.huber_k / z) / r.variance);
+      }
+      Mat12 shared_cov;
+      if (shared.covariance(H, prior_information, shared_cov)) res.end.covariance = shared_cov.bottomRightCorner<6, 6>();
+      else res.end.covariance = cov.bottomRightCorner<6, 6>();
+    } else {
+      res.end.covariance = cov.bottomRightCorner<6, 6>();
+    }
+    // The end's information is the inverse of its marginal covariance (H⁻¹'s: what the points
+    // and priors constrain, whatever the shared plane errors).
+    const Eigen::SelfAdjointEigenSolver<Mat6> es(cov.bottomRightCorner<6, 6>(), Eigen::EigenvaluesOnly);
+    res.end.relative_min_information = es.eigenvalues()(0) / es.eigenvalues()(5);
+    prior *= 0.25;  // σ halves
+    cov_gate = prior + res.end.covariance;
     if (below || (small && flipped)) {
       res.end.converged = true;
       break;

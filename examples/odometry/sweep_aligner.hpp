@@ -181,7 +181,9 @@ struct SweepPointRotation {
 };
 
 struct SweepAlignResult {
-  /// The end pose, its covariance (the end's block of the 12×12 H⁻¹, [δθ_e δt_e]), iterations,
+  /// The end pose, its covariance (the end's block of the 12×12 H⁻¹ M H⁻¹ with the errors the
+  /// points of one plane share, shared_plane_covariance.hpp; of H⁻¹ with
+  /// AlignSettings::shared_plane_errors off; [δθ_e δt_e]), iterations,
   /// residuals, convergence, and the end block's relative minimum information.
   AlignResult end;
   Eigen::Isometry3d T_world_begin = Eigen::Isometry3d::Identity();

@@ -1,0 +1,230 @@
+// The aligners' pose covariance against Monte Carlo (examples/odometry/shared_plane_covariance.hpp).
+// Every trial builds the map afresh from noisy points, so each plane's error is drawn anew, and
+// aligns a fresh noisy scan of the same surfaces (150 points a patch on a map of 400 a patch).
+// H⁻¹ alone (shared_plane_errors = false) is too small by about 2×: mean NEES 11.8 (rigid) and 8.9
+// (sweep end) where 6 is the mean. With the errors the residuals of one plane share (the default)
+// it is 6.52 and 6.50 over these 300 trials, and 6.54 over 1000 (rigid): within 10 % of 6 but
+// above the 95 % band of the mean (5.6–6.4 at 300 trials, 5.8–6.2 at 1000). The rest is not the
+// shared plane errors: the maps' planes are consistent here (NEES of the plane at points of the
+// patches 1.00 over 5400), and with 20 scan points a patch, where few share a plane, the NEES is
+// 6.59 (H⁻¹ 7.25). So the tests assert that H⁻¹ is outside the band and that the shared-plane
+// covariance is within 10 % of the mean, which is what holds; the last 9 % is open.
+#include <catch2/catch.hpp>
+
+#include <cmath>
+#include <vector>
+
+#include <Eigen/Geometry>
+
+#include <vmpp/vmpp.hpp>
+
+#include "odometry/gauss_newton_aligner.hpp"
+#include "odometry/shared_plane_covariance.hpp"
+#include "odometry/sweep_aligner.hpp"
+#include "support/test_support.hpp"
+
+namespace shared_plane_test {
+
+/// A square patch of a plane: centre, two unit tangents, half side.
+struct Patch {
+  Eigen::Vector3d centre, u, v;
+  double half;
+};
+
+/// Floor, ceiling, three walls and a slanted face of a 6 m room, far enough apart that no voxel
+/// holds two of them.
+std::vector<Patch> room() {
+  const Eigen::Vector3d x = Eigen::Vector3d::UnitX(), y = Eigen::Vector3d::UnitY(), z = Eigen::Vector3d::UnitZ();
+  const Eigen::Vector3d s1 = Eigen::Vector3d(1, -1, 0).normalized(), s2 = Eigen::Vector3d(1, 1, -2).normalized();
+  return {{{2, 0, -1.2}, x, y, 1.0}, {{2, 0, 2.8}, x, y, 1.0}, {{5.2, 0, 0.8}, y, z, 1.0},
+          {{2, -3.1, 0.8}, x, z, 1.0}, {{2, 3.1, 0.8}, x, z, 1.0}, {{-1.6, 1.6, 1.6}, s1, s2, 0.8}};
+}
+
+std::vector<Eigen::Vector3d> sample(const std::vector<Patch>& patches, int per_patch, std::mt19937_64& rng) {
+  std::vector<Eigen::Vector3d> p;
+  for (const Patch& q : patches)
+    for (int i = 0; i < per_patch; ++i)
+      p.push_back(q.centre + vmpp_test::uniform(rng, -q.half, q.half) * q.u + vmpp_test::uniform(rng, -q.half, q.half) * q.v);
+  return p;
+}
+
+/// A map of the room from per_patch noisy points a patch (2 cm, isotropic, as inserted).
+vmpp::VoxelMapd noisyMap(int per_patch, std::mt19937_64& rng) {
+  const Eigen::Matrix3d cov = 4e-4 * Eigen::Matrix3d::Identity();
+  std::vector<Eigen::Vector3d> p = sample(room(), per_patch, rng);
+  for (auto& q : p) q += vmpp_test::sampleGaussian<3>(rng, cov);
+  vmpp::VoxelMapd map;
+  map.insert(p, std::vector<Eigen::Matrix3d>(p.size(), cov));
+  return map;
+}
+
+/// The room seen from T_world_body: per_patch points a patch in the body frame, each with noise
+/// drawn from the noise model's covariance at that point (the one the aligners assume).
+std::vector<Eigen::Vector3d> noisyScan(const Eigen::Isometry3d& T_world_body, const vmpp::PointNoiseModeld& noise,
+                                       int per_patch, std::mt19937_64& rng) {
+  std::vector<Eigen::Vector3d> p = sample(room(), per_patch, rng);
+  for (auto& q : p) {
+    q = T_world_body.inverse() * q;
+    q += vmpp_test::sampleGaussian<3>(rng, noise.sensorCovariance(q));
+  }
+  return p;
+}
+
+/// [Log(R_trueᵀR); t − t_true], the aligners' perturbation of T about T_true.
+Eigen::Matrix<double, 6, 1> poseError(const Eigen::Isometry3d& T_true, const Eigen::Isometry3d& T) {
+  Eigen::Matrix<double, 6, 1> e;
+  e.head<3>() = vmpp_examples::so3Log(T_true.linear().transpose() * T.linear());
+  e.tail<3>() = T.translation() - T_true.translation();
+  return e;
+}
+
+/// T_true moved by a draw of N(0, cov) in that perturbation.
+Eigen::Isometry3d perturbed(const Eigen::Isometry3d& T_true, const Eigen::Matrix<double, 6, 6>& cov, std::mt19937_64& rng) {
+  const Eigen::Matrix<double, 6, 1> d = vmpp_test::sampleGaussian<6>(rng, cov);
+  Eigen::Isometry3d T = T_true;
+  T.linear() = T_true.linear() * vmpp::so3Exp<double>(Eigen::Vector3d(d.head<3>()));
+  T.translation() += d.tail<3>();
+  return T;
+}
+
+double nees(const Eigen::Matrix<double, 6, 1>& e, const Eigen::Matrix<double, 6, 6>& cov) {
+  return e.dot(cov.ldlt().solve(e));
+}
+
+/// Mean NEES over the trials of the same estimates with the two covariances.
+struct NeesTally {
+  double with = 0, without = 0;
+  int trials = 0, converged = 0;
+  void add(const Eigen::Matrix<double, 6, 1>& e, const Eigen::Matrix<double, 6, 6>& cov_with,
+           const Eigen::Matrix<double, 6, 6>& cov_without, bool did_converge) {
+    with += nees(e, cov_with);
+    without += nees(e, cov_without);
+    ++trials;
+    converged += did_converge ? 1 : 0;
+  }
+};
+
+/// What the file's header states: H⁻¹ above the χ² band of the mean, the shared-plane covariance
+/// within 10 % of 6.
+void checkTally(const NeesTally& t) {
+  const double with = t.with / t.trials, without = t.without / t.trials;
+  INFO("mean NEES with shared plane errors " << with << ", with H^-1 " << without << "; " << t.converged << " of "
+                                             << t.trials << " converged");
+  // A 2-cycle of re-matching at a voxel border may use all iterations (1 of 300 rigid, 5 sweeps).
+  CHECK(t.converged >= t.trials - 6);
+  CHECK(std::abs(with / 6.0 - 1.0) < 0.1);
+  CHECK(without > vmpp_test::chi2MeanBand95(6, t.trials).hi);
+  CHECK(without > 1.3 * with);
+}
+
+const Eigen::Isometry3d kTruth =
+    Eigen::Translation3d(0.3, -0.2, 0.1) * Eigen::AngleAxisd(0.3, Eigen::Vector3d(0.2, -0.4, 1.0).normalized());
+
+}  // namespace shared_plane_test
+
+using namespace shared_plane_test;
+
+TEST_CASE("SharedPlaneCovariance: one residual a plane gives H^-1 again, one shared plane adds its error",
+          "[shared_plane_covariance]") {
+  auto rng = vmpp_test::makeRng(7101);
+  // Independent planes, weights 1/σ²: M = H, the covariance is H⁻¹.
+  std::vector<vmpp::Planed> planes;
+  for (int i = 0; i < 40; ++i)
+    planes.emplace_back(static_cast<vmpp::Axis>(i % 3), vmpp_test::gaussVec(rng),
+                        Eigen::Vector3d(vmpp_test::uniform(rng, -0.5, 0.5), vmpp_test::uniform(rng, -0.5, 0.5), 0.1),
+                        vmpp_test::randomSpd<3>(rng, 1e-7, 1e-5));
+  vmpp_examples::SharedPlaneCovariance<6> shared;
+  Eigen::Matrix<double, 6, 6> H = Eigen::Matrix<double, 6, 6>::Zero();
+  std::vector<vmpp::PointToPlaneResidual<double>> rs;
+  for (const auto& plane : planes) {
+    vmpp::PointToPlaneResidual<double> r;
+    r.plane = &plane;
+    r.J_pose = Eigen::Matrix<double, 1, 6>::Random();
+    r.J_plane = Eigen::Matrix<double, 1, 3>::Random();
+    r.variance = 1e-4 + (r.J_plane * plane.covariance() * r.J_plane.transpose())(0, 0);
+    rs.push_back(r);
+    shared.add(r, r.J_pose, 1.0 / r.variance);
+    H += r.J_pose.transpose() * r.J_pose / r.variance;
+  }
+  Eigen::Matrix<double, 6, 6> cov;
+  REQUIRE(shared.covariance(H, Eigen::Matrix<double, 6, 6>::Zero(), cov));
+  const Eigen::Matrix<double, 6, 6> H_inv = H.inverse();
+  CHECK((cov - H_inv).norm() < 1e-9 * H_inv.norm());
+
+  // All of them on the first plane: the plane's error, common to all, is added whole:
+  // H⁻¹ M H⁻¹ = H⁻¹ (H − Σ wᵢ² vᵢ JᵢᵀJᵢ + A Σ Aᵀ) H⁻¹.
+  shared.clear();
+  Eigen::Matrix<double, 6, 6> M = Eigen::Matrix<double, 6, 6>::Zero();
+  Eigen::Matrix<double, 6, 3> A = Eigen::Matrix<double, 6, 3>::Zero();
+  for (auto r : rs) {
+    const double v_old = (r.J_plane * r.plane->covariance() * r.J_plane.transpose())(0, 0);
+    r.plane = &planes.front();
+    const double v = (r.J_plane * r.plane->covariance() * r.J_plane.transpose())(0, 0);
+    r.variance += v - v_old;
+    const double w = 1.0 / r.variance;
+    shared.add(r, r.J_pose, w);
+    M += w * w * (r.variance - v) * r.J_pose.transpose() * r.J_pose;
+    A += w * r.J_pose.transpose() * r.J_plane;
+  }
+  M += A * planes.front().covariance() * A.transpose();
+  REQUIRE(shared.covariance(H, Eigen::Matrix<double, 6, 6>::Zero(), cov));
+  const Eigen::Matrix<double, 6, 6> expected = H_inv * M * H_inv;
+  CHECK((cov - expected).norm() < 1e-9 * expected.norm());
+  // A singular H is refused and leaves the output alone.
+  Eigen::Matrix<double, 6, 6> untouched = Eigen::Matrix<double, 6, 6>::Constant(3.0);
+  CHECK_FALSE(shared.covariance(Eigen::Matrix<double, 6, 6>::Zero(), Eigen::Matrix<double, 6, 6>::Zero(), untouched));
+  CHECK(untouched == Eigen::Matrix<double, 6, 6>::Constant(3.0));
+}
+
+TEST_CASE("alignToMap: the pose covariance with shared plane errors is within 10 % of Monte Carlo, H^-1 is not",
+          "[shared_plane_covariance][montecarlo]") {
+  auto rng = vmpp_test::makeRng(7102);
+  const vmpp::PointNoiseModeld noise;
+  vmpp_examples::AlignSettings with, without;
+  without.shared_plane_errors = false;
+  Eigen::Matrix<double, 6, 6> cov_start = Eigen::Matrix<double, 6, 6>::Zero();
+  cov_start.diagonal() << 1e-6, 1e-6, 1e-6, 1e-4, 1e-4, 1e-4;  // start 1 mrad, 1 cm from the truth
+  NeesTally tally;
+  for (int k = 0; k < 300; ++k) {
+    const vmpp::VoxelMapd map = noisyMap(400, rng);
+    const vmpp::PointToPlaneMatcher<double> matcher(map);
+    const auto scan = noisyScan(kTruth, noise, 150, rng);
+    const Eigen::Isometry3d start = perturbed(kTruth, cov_start, rng);
+    const auto a = vmpp_examples::alignToMap(matcher, scan, noise, start, with);
+    const auto b = vmpp_examples::alignToMap(matcher, scan, noise, start, without);
+    REQUIRE(a.T_world_body.matrix() == b.T_world_body.matrix());  // the option changes only the covariance
+    tally.add(poseError(kTruth, a.T_world_body), a.covariance, b.covariance, a.converged);
+  }
+  checkTally(tally);
+}
+
+TEST_CASE("alignSweepToMap: the end pose's covariance with shared plane errors is within 10 % of Monte Carlo",
+          "[shared_plane_covariance][montecarlo][sweep_aligner]") {
+  // A standing sweep (no motion in it), its start tied by the continuity prior to a previous pose
+  // drawn about the truth from the prior's own covariance, as a previous estimate would be.
+  auto rng = vmpp_test::makeRng(7103);
+  const vmpp::PointNoiseModeld noise;
+  vmpp_examples::AlignSettings with, without;
+  without.shared_plane_errors = false;
+  Eigen::Matrix<double, 6, 6> cov_begin = Eigen::Matrix<double, 6, 6>::Zero();
+  cov_begin.diagonal() << 1e-6, 1e-6, 1e-6, 4e-6, 4e-6, 4e-6;  // 1 mrad, 2 mm
+  NeesTally tally;
+  std::vector<vmpp::PointToPlaneResidual<double>> residuals;
+  std::vector<Eigen::Vector3d> scan_end;
+  for (int k = 0; k < 300; ++k) {
+    const vmpp::VoxelMapd map = noisyMap(400, rng);
+    const vmpp::PointToPlaneMatcher<double> matcher(map);
+    const auto scan = noisyScan(kTruth, noise, 150, rng);
+    std::vector<vmpp_examples::SweepPoint> sweep;
+    for (const auto& p : scan) sweep.push_back({p, vmpp_test::uniform(rng, 0.0, 1.0)});
+    const Eigen::Isometry3d T_begin_prior = perturbed(kTruth, cov_begin, rng);
+    const vmpp_examples::SweepMotion start(T_begin_prior, T_begin_prior);
+    const auto a = vmpp_examples::alignSweepToMap(matcher, sweep, noise, start, T_begin_prior, cov_begin, with,
+                                                  residuals, scan_end);
+    const auto b = vmpp_examples::alignSweepToMap(matcher, sweep, noise, start, T_begin_prior, cov_begin, without,
+                                                  residuals, scan_end);
+    REQUIRE(a.end.T_world_body.matrix() == b.end.T_world_body.matrix());
+    tally.add(poseError(kTruth, a.end.T_world_body), a.end.covariance, b.end.covariance, a.end.converged);
+  }
+  checkTally(tally);
+}
