@@ -70,30 +70,36 @@ const Fixture& fixture() {
   return f;
 }
 
+// Arg: AlignSettings::shared_plane_errors (1, the default: the covariance of the last iteration
+// counts the errors the residuals of one plane share; 0: H⁻¹).
 void BM_RigidAlign(benchmark::State& state) {
   const Fixture& f = fixture();
+  vmpp_examples::AlignSettings settings = f.settings;
+  settings.shared_plane_errors = state.range(0) != 0;
   std::vector<vmpp::PointToPlaneResidual<double>> residuals;
   vmpp_examples::AlignResult r;
   for (auto _ : state) {
-    r = vmpp_examples::alignToMap(*f.matcher, f.sweep.scan, f.noise, f.T_start_end, f.settings, residuals);
+    r = vmpp_examples::alignToMap(*f.matcher, f.sweep.scan, f.noise, f.T_start_end, settings, residuals);
     benchmark::DoNotOptimize(r.T_world_body);
   }
   state.counters["points"] = double(f.sweep.scan.size());
   state.counters["residuals"] = double(r.residuals);
   state.counters["iterations"] = r.iterations;
 }
-BENCHMARK(BM_RigidAlign)->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_RigidAlign)->ArgName("shared_plane_errors")->Arg(0)->Arg(1)->Unit(benchmark::kMillisecond);
 
-// As the odometry calls it: the residual and per-point buffers kept from call to call.
+// As the odometry calls it: the residual and per-point buffers kept from call to call. Arg as above.
 void BM_SweepAlign(benchmark::State& state) {
   const Fixture& f = fixture();
+  vmpp_examples::AlignSettings settings = f.settings;
+  settings.shared_plane_errors = state.range(0) != 0;
   std::vector<vmpp::PointToPlaneResidual<double>> residuals;
   std::vector<vmpp_examples::SweepPointRotation> rotations;
   std::vector<Eigen::Vector3d> scan_end;
   vmpp_examples::SweepAlignResult r;
   const vmpp_examples::SweepMotion start(f.T_begin, f.T_start_end);
   for (auto _ : state) {
-    r = vmpp_examples::alignSweepToMap(*f.matcher, f.sweep.sweep, f.noise, start, f.T_begin, f.cov_begin, f.settings,
+    r = vmpp_examples::alignSweepToMap(*f.matcher, f.sweep.sweep, f.noise, start, f.T_begin, f.cov_begin, settings,
                                        residuals, rotations, scan_end);
     benchmark::DoNotOptimize(r.end.T_world_body);
   }
@@ -101,7 +107,7 @@ void BM_SweepAlign(benchmark::State& state) {
   state.counters["residuals"] = double(r.end.residuals);
   state.counters["iterations"] = r.end.iterations;
 }
-BENCHMARK(BM_SweepAlign)->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_SweepAlign)->ArgName("shared_plane_errors")->Arg(0)->Arg(1)->Unit(benchmark::kMillisecond);
 
 // The overload without the per-point buffer, which allocates it (144 bytes a point) on every call.
 void BM_SweepAlignOwnBuffer(benchmark::State& state) {

@@ -76,6 +76,8 @@ int main(int argc, char** argv) {
   app.add_option("--continuity-translation", lo.continuity_translation_sigma_m,
                  "continuous de-skew: sigma of the sweep start's position about the previous pose, m")
       ->check(CLI::PositiveNumber);
+  app.add_option("--shared-plane-errors", lo.align.shared_plane_errors,
+                 "pose covariance counts the error the points on one plane share (1, default) or is H^-1 (0)");
   app.add_option("--static-start", static_start_s,
                  "the sensor stands still for this many seconds from the first scan: those scans go into the map at "
                  "the first pose, unaligned (needs scan times: --scene, or DIR/times.txt)")
@@ -358,6 +360,7 @@ int main(int argc, char** argv) {
        << ", \"implausible_motion_scans\": " << implausible << ", \"scan_period_s\": " << lo.scan_period_s
        << ", \"prior_acceleration_mps2\": " << lo.prior_acceleration_mps2
        << ", \"prior_angular_acceleration_radps2\": " << lo.prior_angular_acceleration_radps2
+       << ", \"shared_plane_errors\": " << (lo.align.shared_plane_errors ? "true" : "false")
        << ", \"trace_admission\": " << (lo.trace_admission ? "true" : "false") << ", \"waiting_points\": " << odom.waitingPoints()
        << ", \"static_scans\": " << static_scans << ", \"threads\": " << lo.threads << ", \"change_detection\": " << map_settings.change_hits
        << ", \"reopened_voxels\": " << reopened << ", \"restarted_voxels\": " << restarted << ", \"merging\": " << (no_merging ? "false" : "true") << ", \"fusion\": \"" << fusion << "\"";
