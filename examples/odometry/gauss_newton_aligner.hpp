@@ -108,20 +108,27 @@ struct AlignResult {
   double relative_min_information = 0.0;
 };
 
-/// Gauss–Newton normal equations H = Σ wᵢJᵢᵀJᵢ, g = Σ wᵢJᵢᵀhᵢ over the residuals' pose Jacobians, with
-/// wᵢ = ψ(zᵢ)/σᵢ² and Huber weight ψ(z) = min(1, k/z) on z = |h|/√(σ² + J Σ_pose Jᵀ): h normalised by
-/// its predicted spread with the pose uncertainty included (the same variance the gate uses), so that
-/// while the pose is uncertain a correct match far off is not down-weighted; as cov_pose shrinks this
-/// becomes the plain kernel on h/σ_h.
+/// The weight of one residual in every solve of both aligners: wᵢ = ψ(zᵢ)/σᵢ² with the Huber weight
+/// ψ(z) = min(1, k/z) on z = |h|/√(σ² + J Σ_pose Jᵀ): h normalised by its predicted spread with the
+/// pose uncertainty included (the same variance the gate uses), so that while the pose is uncertain
+/// a correct match far off is not down-weighted; as cov_pose shrinks this becomes the plain kernel
+/// on h/σ_h.
+inline double huberWeight(const vmpp::PointToPlaneResidual<double>& r, const Eigen::Matrix<double, 6, 6>& cov_pose,
+                          double huber_k) {
+  const double spread2 = r.variance + (r.J_pose * cov_pose * r.J_pose.transpose())(0, 0);
+  const double z = std::abs(r.h) / std::sqrt(spread2);
+  return (z <= huber_k ? 1.0 : huber_k / z) / r.variance;
+}
+
+/// Gauss–Newton normal equations H = Σ wᵢJᵢᵀJᵢ, g = Σ wᵢJᵢᵀhᵢ over the residuals' pose Jacobians,
+/// with wᵢ from huberWeight.
 inline void huberNormalEquations(const std::vector<vmpp::PointToPlaneResidual<double>>& residuals,
                                  const Eigen::Matrix<double, 6, 6>& cov_pose, double huber_k,
                                  Eigen::Matrix<double, 6, 6>& H, Eigen::Matrix<double, 6, 1>& g) {
   H.setZero();
   g.setZero();
   for (const auto& r : residuals) {
-    const double spread2 = r.variance + (r.J_pose * cov_pose * r.J_pose.transpose())(0, 0);
-    const double z = std::abs(r.h) / std::sqrt(spread2);
-    const double w = (z <= huber_k ? 1.0 : huber_k / z) / r.variance;
+    const double w = huberWeight(r, cov_pose, huber_k);
     H.noalias() += w * r.J_pose.transpose() * r.J_pose;
     g.noalias() += w * r.J_pose.transpose() * r.h;
   }
@@ -137,11 +144,7 @@ inline bool sharedPlanePoseCovariance(const std::vector<vmpp::PointToPlaneResidu
                                       Eigen::Matrix<double, 6, 6>& cov) {
   thread_local SharedPlaneCovariance<6> shared;
   shared.clear();
-  for (const auto& r : residuals) {
-    const double spread2 = r.variance + (r.J_pose * cov_pose * r.J_pose.transpose())(0, 0);
-    const double z = std::abs(r.h) / std::sqrt(spread2);
-    shared.add(r, r.J_pose, (z <= huber_k ? 1.0 : huber_k / z) / r.variance);
-  }
+  for (const auto& r : residuals) shared.add(r, r.J_pose, huberWeight(r, cov_pose, huber_k));
   return shared.covariance(H, prior_information, cov);
 }
 
@@ -172,11 +175,13 @@ AlignResult alignToMap(const vmpp::PointToPlaneMatcher<double>& matcher, const C
     huberNormalEquations(residuals, cov_gate, s.huber_k, H, g);
     const Eigen::SelfAdjointEigenSolver<Eigen::Matrix<double, 6, 6>> es(H, Eigen::EigenvaluesOnly);
     res.relative_min_information = es.eigenvalues()(0) / es.eigenvalues()(5);
+    // The prior's terms, kept apart: the shared-plane covariance needs its information alone.
     Eigen::Matrix<double, 6, 6> prior_information = Eigen::Matrix<double, 6, 6>::Zero();
     if (pose_prior) {
-      Eigen::Matrix<double, 6, 1> unused = Eigen::Matrix<double, 6, 1>::Zero();
-      pose_prior->addTo(res.T_world_body, prior_information, unused);
-      pose_prior->addTo(res.T_world_body, H, g);
+      Eigen::Matrix<double, 6, 1> prior_g = Eigen::Matrix<double, 6, 1>::Zero();
+      pose_prior->addTo(res.T_world_body, prior_information, prior_g);
+      H += prior_information;
+      g += prior_g;
     }
     const Eigen::LDLT<Eigen::Matrix<double, 6, 6>> ldlt(H);
     const Eigen::Matrix<double, 6, 1> delta = -ldlt.solve(g);

@@ -142,8 +142,9 @@ struct LidarOdometrySettings {
   /// real error against the map; these are of that error's size (about 1 mm and 0.02° on the
   /// simulated scenes with the spinning LiDAR). The pose covariance now counts the errors the
   /// points of one plane share (AlignSettings::shared_plane_errors), which is what widens the tie
-  /// where the map is young and sparse (the rosette), not these. Measured on the simulator (README): looser ties (0.001 rad / 3 mm, 0.01 rad /
-  /// 3 cm) let the start wander and lose accuracy on the street and the forest.
+  /// where the map is young and sparse (the rosette), not these. Measured on the simulator
+  /// (README): looser ties (0.001 rad / 3 mm, 0.01 rad / 3 cm) let the start wander and lose
+  /// accuracy on the street and the forest.
   double continuity_rotation_sigma_rad = 0.0003;
   double continuity_translation_sigma_m = 0.001;
   /// Threads (1–64): every alignment matches its points on this many (align.threads is set from

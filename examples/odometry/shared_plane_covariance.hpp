@@ -48,12 +48,10 @@ class SharedPlaneCovariance {
     e.index = entries_.size();
     e.wJ = w * J;
     e.J_plane = r.J_plane;
-    e.v_plane = r.plane ? (r.J_plane * r.plane->covariance() * r.J_plane.transpose())(0, 0) : 0.0;
-    e.v_point = std::max(0.0, r.variance - e.v_plane);
+    const double v_plane = r.plane ? (r.J_plane * r.plane->covariance() * r.J_plane.transpose())(0, 0) : 0.0;
+    e.v_point = std::max(0.0, r.variance - v_plane);
     entries_.push_back(e);
   }
-
-  std::size_t size() const { return entries_.size(); }
 
   /// H⁻¹ M H⁻¹ for the normal matrix H the solve used (priors included) and the priors'
   /// information prior_information (zero without priors). Returns false, leaving `cov` alone,
@@ -92,7 +90,7 @@ class SharedPlaneCovariance {
     std::size_t index;  // order of add(), to break ties
     RowN wJ;
     Eigen::Matrix<double, 1, 3> J_plane;
-    double v_plane, v_point;
+    double v_point;  // σ² − v: the residual's own variance, without its plane's
   };
   std::vector<Entry> entries_;
 };

@@ -57,9 +57,7 @@ SweepAlignResult alignSweepToMap(const vmpp::PointToPlaneMatcher<double>& matche
     Vec12 g = Vec12::Zero();
     for (const auto& r : residuals) {
       const SweepPoint& sp = sweep[r.point_index];
-      const double spread2 = r.variance + (r.J_pose * cov_gate * r.J_pose.transpose())(0, 0);
-      const double z = std::abs(r.h) / std::sqrt(spread2);
-      const double w = (z <= a.huber_k ? 1.0 : a.huber_k / z) / r.variance;
+      const double w = huberWeight(r, cov_gate, a.huber_k);
       const SweepPointRotation& at = rotations[r.point_index];
       const Eigen::Matrix<double, 1, 12> J = m.residualJacobian(r.normal_world, sp.p_body, sp.s, at.E, at.Jr);
       // Lower half of H += w·JᵀJ (78 of its 144 products; Eigen's rankUpdate for this fixed size
@@ -73,15 +71,13 @@ SweepAlignResult alignSweepToMap(const vmpp::PointToPlaneMatcher<double>& matche
     const Mat12 H_full = H.selfadjointView<Eigen::Lower>();  // the updates filled the lower half
     H = H_full;
     // Continuity: the start's Gaussian about T_world_begin_prior; and the end's prior if given.
-    continuity.addTo(m.begin(), H.topLeftCorner<6, 6>(), g.head<6>());
-    if (end_prior) end_prior->addTo(m.end(), H.bottomRightCorner<6, 6>(), g.tail<6>());
-
+    // Kept apart: the shared-plane covariance needs their information alone.
     Mat12 prior_information = Mat12::Zero();
-    if (a.shared_plane_errors) {
-      Vec12 unused = Vec12::Zero();
-      continuity.addTo(m.begin(), prior_information.topLeftCorner<6, 6>(), unused.head<6>());
-      if (end_prior) end_prior->addTo(m.end(), prior_information.bottomRightCorner<6, 6>(), unused.tail<6>());
-    }
+    Vec12 prior_g = Vec12::Zero();
+    continuity.addTo(m.begin(), prior_information.topLeftCorner<6, 6>(), prior_g.head<6>());
+    if (end_prior) end_prior->addTo(m.end(), prior_information.bottomRightCorner<6, 6>(), prior_g.tail<6>());
+    H += prior_information;
+    g += prior_g;
     const Eigen::LDLT<Mat12> ldlt(H);
     Vec12 delta = -ldlt.solve(g);
     if (!delta.allFinite()) return res;
@@ -106,22 +102,18 @@ SweepAlignResult alignSweepToMap(const vmpp::PointToPlaneMatcher<double>& matche
     const bool last = below || (small && flipped) || it + 1 == a.max_iterations;
     // The returned covariance, at the last iteration: with the errors the residuals of one plane
     // share (shared_plane_covariance.hpp); the gate of the iterations keeps H⁻¹.
+    res.end.covariance = cov.bottomRightCorner<6, 6>();
     if (last && a.shared_plane_errors) {
       thread_local SharedPlaneCovariance<12> shared;
       shared.clear();
       for (const auto& r : residuals) {
         const SweepPoint& sp = sweep[r.point_index];
-        const double spread2 = r.variance + (r.J_pose * cov_gate * r.J_pose.transpose())(0, 0);
-        const double z = std::abs(r.h) / std::sqrt(spread2);
         const SweepPointRotation& at = rotations[r.point_index];
         shared.add(r, m_used.residualJacobian(r.normal_world, sp.p_body, sp.s, at.E, at.Jr),
-                   (z <= a.huber_k ? 1.0 : a.huber_k / z) / r.variance);
+                   huberWeight(r, cov_gate, a.huber_k));
       }
       Mat12 shared_cov;
       if (shared.covariance(H, prior_information, shared_cov)) res.end.covariance = shared_cov.bottomRightCorner<6, 6>();
-      else res.end.covariance = cov.bottomRightCorner<6, 6>();
-    } else {
-      res.end.covariance = cov.bottomRightCorner<6, 6>();
     }
     // The end's information is the inverse of its marginal covariance (H⁻¹'s: what the points
     // and priors constrain, whatever the shared plane errors).
