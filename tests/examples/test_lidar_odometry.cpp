@@ -442,12 +442,15 @@ TEST_CASE("LidarOdometry: a pose off constant velocity by more than the platform
 
 namespace {
 
-/// A trace of a scan pattern across the floor z = −1.5: n points along x from x0, at y, with times
-/// s0 + (s1 − s0)·k/(n − 1) (fractions of the sweep). In the body frame of the identity pose.
+/// A trace of a scan pattern across the floor z = −1.25: n points along x from x0, at y, with times
+/// s0 + (s1 − s0)·k/(n − 1) (fractions of the sweep). In the body frame of the identity pose. The
+/// floor is mid-voxel: the points carry no noise but the noise model's covariance, so the noise
+/// compensation tilts a voxel's fit of them a little, and on a voxel face that tilt alone would
+/// decide on which side of it the map keys the next points (VoxelMapSettings::assign_by_projection).
 void addTrace(std::vector<Eigen::Vector3d>& scan, std::vector<vmpp_examples::SweepPoint>& sweep, double x0, double y,
               int n, double s0, double s1) {
   for (int k = 0; k < n; ++k) {
-    const Eigen::Vector3d p(x0 + 0.05 * k, y, -1.5);
+    const Eigen::Vector3d p(x0 + 0.05 * k, y, -1.25);
     scan.push_back(p);
     sweep.push_back({p, s0 + (s1 - s0) * k / double(n - 1)});
   }

@@ -3,8 +3,9 @@
 // aligns a fresh noisy scan of the same surfaces (150 points a patch on a map of 400 a patch).
 // H⁻¹ alone (shared_plane_errors = false) is too small by about 2×: mean NEES 11.8 (rigid) and 8.9
 // (sweep end) where 6 is the mean. With the errors the residuals of one plane share (the default)
-// it is 6.52 and 6.50 over these 300 trials, and 6.54 over 1000 (rigid): within 10 % of 6 but
-// above the 95 % band of the mean (5.6–6.4 at 300 trials, 5.8–6.2 at 1000). The rest is not the
+// it is 6.47 and 6.40 over these 300 trials (6.52 and 6.50 with the points keyed by their own
+// coordinates, VoxelMapSettings::assign_by_projection off, and 6.54 over 1000 rigid alignments
+// then): within 10 % of 6 but above the 95 % band of the mean (5.6–6.4 at 300 trials, 5.8–6.2 at 1000). The rest is not the
 // shared plane errors: the maps' planes are consistent here (NEES of the plane at points of the
 // patches 1.00 over 5400), and with 20 scan points a patch, where few share a plane, the NEES is
 // 6.59 (H⁻¹ 7.25). So the tests assert that H⁻¹ is outside the band and that the shared-plane

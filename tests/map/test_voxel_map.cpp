@@ -172,7 +172,7 @@ TEST_CASE("floor, two walls and a 5 cm step stay apart", "[voxel_map][scene]") {
   CHECK(wall_y.size() == 1);
 }
 
-TEST_CASE("a 45 deg roof on the main-axis boundary merges into one father", "[voxel_map][scene]") {
+TEST_CASE("a 45 deg roof on the main-axis boundary merges into one father, but for at most a sliver", "[voxel_map][scene]") {
   auto rng = vmpp_test::makeRng(73);
   Scene sc;
   // z = x + 0.1: the normal (−1, 0, 1)/√2 is exactly between the x and z axes, so voxels pick either.
@@ -196,7 +196,11 @@ TEST_CASE("a 45 deg roof on the main-axis boundary merges into one father", "[vo
                                               << rejections(ins));
   CHECK(axis_x > 50);  // the scene really straddles the boundary
   CHECK(axis_z > 50);
-  CHECK(st.fathers == 1);
+  // One father holds every converged voxel but at most one: keyed by projection, a sliver voxel
+  // (the roof clipping a voxel edge) whose points do not fit the father's plane stays apart in 7
+  // of 8 seeds (1 of 8 keyed by the points; VoxelMapSettings::assign_by_projection).
+  CHECK(st.fathers <= 2);
+  CHECK(largest + 1 >= st.converged);
 }
 
 TEST_CASE("fusion modes on the floor: fathers beat kids by 3x, errors and NEES reported", "[voxel_map][accuracy]") {
@@ -400,14 +404,18 @@ TEMPLATE_TEST_CASE("the face margin removes the bias of a surface lying on a vox
                                          << band.lo << "–" << band.hi << ")");
 }
 
-TEST_CASE("tilted floors: the face margin lowers the father's NEES", "[voxel_map][face_margin][accuracy][heavy]") {
+TEST_CASE("tilted floors: keying by projection and the face margin lower the father's NEES",
+          "[voxel_map][face_margin][assign_by_projection][accuracy][heavy]") {
   // 10 m x 10 m floors of 40k points, 2 cm isotropic noise, tilted about y; the NEES (3 dof) of the
-  // largest father's (a, b, δ) against the true plane, mean over 10 floors per case. Measured (GCC
-  // 12), without / with the margin: level 3.38 / 3.38, 5° 4.07 / 5.25, 10° 10.1 / 5.42, 17°
-  // 13.2 / 6.09 (χ²₃ mean 3). A tilted plane crosses voxel faces it is not parallel to, whose
-  // crossings the margin does not share, so tilted fathers stay optimistic (known limit, README);
-  // the margin halves the excess at 10° and 17° and is asserted at 17°; at 5° it does not help.
-  const auto meanNees = [](double tilt_rad, double margin) {
+  // largest father's (a, b, δ) against the true plane, mean over 10 floors per case (χ²₃ mean 3).
+  // Measured (GCC 12), keyed by the points without / with the margin, then by projection without /
+  // with it (the defaults): level 3.38 / 3.38 / 3.39 / 3.39, 5° 4.07 / 5.25 / 4.80 / 4.76, 10°
+  // 10.1 / 5.42 / 8.50 / 5.88, 17° 13.2 / 6.09 / 7.24 / 6.05. A tilted plane crosses voxel faces
+  // it is not parallel to; keyed by their noisy coordinates, the points there are split by their
+  // noise. The projection halves that excess at 17°, the margin (whose copies reach both sides)
+  // repairs about as much, and the two together no more than the margin alone: the fathers stay
+  // optimistic (known limit, README; see also the patch tests below, whose fathers are smaller).
+  const auto meanNees = [](double tilt_rad, double margin, bool by_projection) {
     double sum = 0;
     for (int seed = 1; seed <= 10; ++seed) {
       auto rng = vmpp_test::makeRng(900 + std::uint64_t(seed));
@@ -416,6 +424,7 @@ TEST_CASE("tilted floors: the face margin lowers the father's NEES", "[voxel_map
       const Eigen::Vector3d e1(std::cos(tilt_rad), 0, -std::sin(tilt_rad)), e2(0, 1, 0);
       vmpp::VoxelMapSettings<double> s;
       s.face_margin_sigma = margin;
+      s.assign_by_projection = by_projection;
       VoxelMapd map(s);
       std::vector<Eigen::Vector3d> pts;
       std::vector<Eigen::Matrix3d> covs;
@@ -440,13 +449,18 @@ TEST_CASE("tilted floors: the face margin lowers the father's NEES", "[voxel_map
   };
   for (const double deg : {0.0, 5.0, 10.0}) {
     const double t = deg * 3.14159265358979323846 / 180.0;
-    WARN(deg << "° floors: father NEES " << meanNees(t, 0.0) << " without the face margin, " << meanNees(t, 3.0)
-              << " with it (3 expected)");
+    WARN(deg << "° floors: father NEES " << meanNees(t, 0.0, false) << " / " << meanNees(t, 3.0, false)
+              << " keyed by the points without / with the face margin, " << meanNees(t, 0.0, true) << " / "
+              << meanNees(t, 3.0, true) << " keyed by projection (3 expected)");
   }
   const double t17 = 17.0 * 3.14159265358979323846 / 180.0;
-  const double without = meanNees(t17, 0.0), with = meanNees(t17, 3.0);
-  WARN("17° floors: father NEES " << without << " without the face margin, " << with << " with it (3 expected)");
-  CHECK(with < 0.75 * without);
+  const double bare = meanNees(t17, 0.0, false), margin = meanNees(t17, 3.0, false);
+  const double projected = meanNees(t17, 0.0, true), both = meanNees(t17, 3.0, true);
+  WARN("17° floors: father NEES " << bare << " / " << margin << " keyed by the points without / with the face margin, "
+                                  << projected << " / " << both << " keyed by projection (3 expected)");
+  CHECK(projected < 0.75 * bare);
+  CHECK(margin < 0.75 * bare);
+  CHECK(both < 0.75 * bare);
 }
 
 TEST_CASE("the face margin never creates a voxel and skips faces across the surface", "[voxel_map][face_margin]") {
@@ -720,4 +734,121 @@ TEST_CASE("the default fusion mode is the most accurate over several floors", "[
   CHECK(sq_off[0] <= 1.05 * 1.05 * sq_off[1]);
   CHECK(sq_ang[0] * 25 < sq_ang[2]);  // trace weighting: > 5x the angle error
   CHECK(sq_off[0] * 25 < sq_off[2]);
+}
+
+namespace {
+/// Mean NEES (1 dof) of the signed distance, at one random point of the patch per trial, of the
+/// plane the map matches there: a 2 m x 2 m patch centred at (2, 0, −1.2) and tilted about y by
+/// tilt_rad (it crosses the faces x = 1.5, 2, 2.5 and, from 12°, z = −1), 4000 points with 2 cm
+/// isotropic noise in one insert, merging on (the voxels converge at 50 points and merge into
+/// fathers of up to ~20 kids).
+template <typename Scalar>
+double tiltedPatchNees(double tilt_rad, bool by_projection, Scalar margin_sigma, int trials, std::uint64_t seed,
+                       std::size_t* routed = nullptr) {
+  using V3 = Eigen::Matrix<Scalar, 3, 1>;
+  using M3 = Eigen::Matrix<Scalar, 3, 3>;
+  auto rng = vmpp_test::makeRng(seed);
+  const Eigen::Vector3d e1(std::cos(tilt_rad), 0, -std::sin(tilt_rad)), e2(0, 1, 0), c(2.0, 0.0, -1.2);
+  double sum = 0;
+  int used = 0;
+  for (int t = 0; t < trials; ++t) {
+    vmpp::VoxelMapSettings<Scalar> s;
+    s.assign_by_projection = by_projection;
+    s.face_margin_sigma = margin_sigma;
+    vmpp::VoxelMap<Scalar> map(s);
+    std::vector<V3> pts;
+    for (int i = 0; i < 4000; ++i)
+      pts.push_back((c + vmpp_test::uniform(rng, -1, 1) * e1 + vmpp_test::uniform(rng, -1, 1) * e2 +
+                     0.02 * vmpp_test::gaussVec(rng))
+                        .template cast<Scalar>());
+    const auto res = map.insert(pts, std::vector<M3>(pts.size(), M3::Identity() * Scalar(4e-4)));
+    if (routed) *routed += res.routed;
+    const Eigen::Vector3d q = c + vmpp_test::uniform(rng, -0.95, 0.95) * e1 + vmpp_test::uniform(rng, -0.95, 0.95) * e2;
+    const auto m = map.lookup(V3(q.cast<Scalar>()));
+    if (!m || !m->plane) continue;
+    const double h = double(m->plane->signedDistance(q.cast<Scalar>()));
+    sum += h * h / double(m->plane->signedDistanceVariance(q.cast<Scalar>()));
+    ++used;
+  }
+  REQUIRE(used >= trials * 9 / 10);
+  return sum / used;
+}
+}  // namespace
+
+TEMPLATE_TEST_CASE("assign_by_projection: fathers of surfaces that cross voxel faces keep their variances",
+                   "[voxel_map][assign_by_projection][montecarlo]", float, double) {
+  // Keyed by their noisy coordinates, the points near a face that a surface crosses at an angle are
+  // split by their noise along the face normal, which is mostly noise along the surface normal:
+  // each kid is biased, and the father fused from them keeps the bias at a fraction of the
+  // variance. Keyed by their most likely point on the local plane, they are not.
+  // Measured (GCC 12, float and double), keyed by the points / by projection: 45° 1.48 / 1.07;
+  // 17° without the face margin 3.72 / 1.85. At 17° with the margin (3σ, the default), which
+  // copies the points of the crossings to both sides, where fathers count them twice, 3.62 /
+  // 3.70: the projection does not help there, and that case is not asserted.
+  const int trials = 300;
+  const auto band = vmpp_test::chi2MeanBand95(1, trials);
+  const double deg = 3.14159265358979323846 / 180.0;
+  std::size_t routed = 0;
+  // 45°: the face margin copies nothing (the surface is not within 30° of any face).
+  const double on45 = tiltedPatchNees<TestType>(45 * deg, true, TestType(3), trials, 1401, &routed);
+  const double off45 = tiltedPatchNees<TestType>(45 * deg, false, TestType(3), trials, 1401);
+  const double on17 = tiltedPatchNees<TestType>(17 * deg, true, TestType(0), trials, 1402);
+  const double off17 = tiltedPatchNees<TestType>(17 * deg, false, TestType(0), trials, 1402);
+  const double on17m = tiltedPatchNees<TestType>(17 * deg, true, TestType(3), trials, 1403);
+  const double off17m = tiltedPatchNees<TestType>(17 * deg, false, TestType(3), trials, 1403);
+  WARN("tilted patch, mean NEES of the matched plane's distance (1 expected, band "
+       << band.lo << "–" << band.hi << "), keyed by the points / by projection: 45° " << off45 << " / " << on45
+       << ", 17° without the face margin " << off17 << " / " << on17 << ", 17° with it " << off17m << " / " << on17m
+       << "; " << routed << " points routed at 45°");
+  CHECK(routed > 0);
+  CHECK(off45 > band.hi);
+  CHECK(band.contains(on45));
+  CHECK(off17 > 2.0);
+  CHECK(on17 < 0.6 * off17);
+}
+
+TEMPLATE_TEST_CASE("assign_by_projection: the map does not depend on how the points are split into inserts",
+                   "[voxel_map][assign_by_projection][lifecycle]", float, double) {
+  // Collecting voxels key by the fit they had at 5, 10, 20, 40 points, not by the latest, so
+  // one insert of everything and one insert per point leave the same map, bit for bit.
+  using S = TestType;
+  using V3 = Eigen::Matrix<S, 3, 1>;
+  using M3 = Eigen::Matrix<S, 3, 3>;
+  auto rng = vmpp_test::makeRng(1404);
+  vmpp::VoxelMapSettings<S> st;
+  st.assign_by_projection = true;
+  st.merging = false;  // merging runs at the end of each insert (see the lifecycle test)
+  vmpp::VoxelMap<S> batched(st), single(st);
+  const double t = 0.5;
+  const Eigen::Vector3d e1(std::cos(t), 0, -std::sin(t)), e2(0, 1, 0), c(2.0, 0.0, -1.2);
+  std::vector<V3> pts;
+  for (int i = 0; i < 3000; ++i)
+    pts.push_back((c + vmpp_test::uniform(rng, -1, 1) * e1 + vmpp_test::uniform(rng, -1, 1) * e2 +
+                   0.02 * vmpp_test::gaussVec(rng))
+                      .template cast<S>());
+  const M3 cov = M3::Identity() * S(4e-4);
+  const auto rb = batched.insert(pts, std::vector<M3>(pts.size(), cov));
+  std::size_t routed_single = 0;
+  for (const auto& p : pts) routed_single += single.insert(std::vector<V3>{p}, std::vector<M3>{cov}).routed;
+  CHECK(rb.routed > 50);  // measured 93
+  CHECK(rb.routed == routed_single);
+  REQUIRE(batched.checkInvariants().empty());
+  REQUIRE(single.checkInvariants().empty());
+  const auto sb = batched.stats();
+  REQUIRE(sb.voxels == single.stats().voxels);
+  std::size_t differ = 0, planes = 0;
+  for (std::uint32_t v = 0; v < sb.voxels; ++v) {
+    const auto mb = batched.lookupVoxel(v), ms = single.lookupVoxel(v);
+    if (bool(mb) != bool(ms)) {
+      ++differ;
+      continue;
+    }
+    if (!mb) continue;
+    ++planes;
+    if (mb->converged != ms->converged || mb->plane->params() != ms->plane->params() ||
+        mb->plane->covariance() != ms->plane->covariance())
+      ++differ;
+  }
+  CHECK(planes > 20);
+  CHECK(differ == 0);
 }

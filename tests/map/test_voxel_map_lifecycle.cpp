@@ -58,12 +58,16 @@ Cloud<S> wallAtX(std::mt19937_64& rng, double x, int n) {
 }
 
 template <typename S>
-void insertCloud(vmpp::VoxelMap<S>& map, const Cloud<S>& c, std::size_t batch = 5000) {
+vmpp::InsertResult insertCloud(vmpp::VoxelMap<S>& map, const Cloud<S>& c, std::size_t batch = 5000) {
+  vmpp::InsertResult sum;
   for (std::size_t b = 0; b < c.p.size(); b += batch) {
     const std::size_t e = std::min(c.p.size(), b + batch);
-    map.insert(std::vector<vmpp::Vec3<S>>(c.p.begin() + long(b), c.p.begin() + long(e)),
-               std::vector<vmpp::Mat3<S>>(c.cov.begin() + long(b), c.cov.begin() + long(e)));
+    const auto r = map.insert(std::vector<vmpp::Vec3<S>>(c.p.begin() + long(b), c.p.begin() + long(e)),
+                              std::vector<vmpp::Mat3<S>>(c.cov.begin() + long(b), c.cov.begin() + long(e)));
+    sum.accepted += r.accepted;
+    sum.routed += r.routed;
   }
+  return sum;
 }
 
 /// The counts of two maps that should hold the same voxels (a copy, or the same points inserted
@@ -135,6 +139,29 @@ TEMPLATE_TEST_CASE("save/load round trip gives identical query and match results
   auto more = loaded<S>(bytes);
   insertCloud(more, roomScene<S>(rng, {3, -2, 1}, 5000));
   CHECK(more.checkInvariants().empty());
+}
+
+TEMPLATE_TEST_CASE("save/load with assign_by_projection: the loaded map keys later points as the saved one does",
+                   "[voxel_map][io][assign_by_projection]", float, double) {
+  // The collecting voxels' routing fits are part of the file: the original and its loaded copy,
+  // given the same further points, end as the same bytes.
+  using S = TestType;
+  auto rng = vmpp_test::makeRng(102);
+  vmpp::VoxelMapSettings<S> st;
+  st.assign_by_projection = true;
+  vmpp::VoxelMap<S> map(st);
+  const auto first = insertCloud(map, roomScene<S>(rng, {3, -2, 1}, 20000));
+  REQUIRE(first.routed > 0);
+  REQUIRE(map.stats().collecting > 0);
+  auto copy = loaded<S>(saved(map));
+  CHECK(copy.settings().assign_by_projection);
+  const auto more = roomScene<S>(rng, {3, -2, 1}, 8000);
+  const auto r1 = insertCloud(map, more);
+  const auto r2 = insertCloud(copy, more);
+  CHECK(r1.routed > 0);
+  CHECK(r1.routed == r2.routed);
+  CHECK(copy.checkInvariants().empty());
+  CHECK(saved(copy) == saved(map));
 }
 
 TEST_CASE("damaged map files give a clear error and no map", "[voxel_map][io][bad_input]") {

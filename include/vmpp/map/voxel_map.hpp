@@ -121,8 +121,34 @@ struct VoxelMapSettings {
   /// noise; measured on simulated walls that lie on voxel faces). With 3σ each voxel sees that
   /// surface's noise whole. The margin never creates a voxel and its points take no part in change
   /// detection. A shared point can reach two kids of one father, so an exact-fusion father counts it
-  /// twice: its covariance is at most 2x optimistic, and only for a surface within the margin of a face.
+  /// twice, and which points are shared depends on their noise: for a surface near a face, merged
+  /// into one father from both sides, the copies pull the father towards the face. Measured on a
+  /// 2 m x 2 m level patch of 4000 points at 2 cm, merged: the mean NEES of the father's distance at
+  /// points of the patch is 1.8, 2.2 and 18 with the surface 0, 1 and 2σ above the face (1 is the
+  /// mean; without the margin 190, 28 and 1.8), and 3.6 for a patch crossing a face at 17° (3.7
+  /// without). Counting each copy only where its original is in another father is open work.
   Scalar face_margin_sigma = Scalar(3);
+  /// Key points by their projection onto the local plane. A point's voxel is decided by its noisy
+  /// coordinates, and near a face that a surface crosses at an angle the noise along the face
+  /// normal is largely noise along the surface normal: each voxel keeps the points whose noise
+  /// pushed them inside, which biases its plane, and a father fused from such kids keeps the bias
+  /// while its covariance shrinks with every kid. With this on, a point that lands in a voxel with
+  /// a plane is keyed by its most likely point on that plane, p − Σ_p n̂ (h / n̂ᵀΣ_p n̂) (h its signed
+  /// distance), whose position does not depend on the noise along n̂. Only points within 3σ of the
+  /// plane are moved (the others are not of this surface), and only where the plane is known better
+  /// than the point (a fit of points on a line is not); a collecting voxel keys by the fit it had at
+  /// 1, 2, 4, … times points_to_first_fit points, so that the map does not depend on how the points
+  /// are split into inserts. The voxel accumulates the point's own coordinates.
+  /// Measured on a 2 m x 2 m patch of 4000 points at 2 cm, merged (mean NEES of the matched plane's
+  /// distance at points of the patch, 1 is the mean): crossing faces at 45°, 1.48 → 1.07; at 17°
+  /// without the face margin 3.72 → 1.85, but with it (the default) 3.62 → 3.70, because the
+  /// margin's copies, which fathers count twice, dominate there (see face_margin_sigma). On
+  /// vmpp_lo's runs (README) it leaves balm_dev and the spinning scenes as they were (the street
+  /// 7 % better) and helps the rosette ones most: the corridor's mean ATE over 8 seeds 0.96 → 0.51 m.
+  /// Its price: a sliver voxel (a plane clipping a voxel edge) whose points no longer fit its
+  /// father stays apart more often (on a 45° roof, in 7 of 8 seeds against 1), and a collecting
+  /// voxel's routing fit, a plane record (160 bytes in double) until it converges.
+  bool assign_by_projection = true;
 
   void validate() const {
     auto fail = [](const char* field, const std::string& why) {
@@ -173,6 +199,7 @@ struct InsertResult {
   /// started collecting afresh instead of freezing as non-planar.
   std::size_t restarted_nonplanar = 0;
   std::size_t margin_shared = 0;   ///< extra additions to neighbours within the face margin
+  std::size_t routed = 0;  ///< points keyed by their projection to another voxel (assign_by_projection)
 };
 
 /// Counts of the map, and the bytes its containers hold.
@@ -338,7 +365,7 @@ class VoxelMap {
       const Voxel& vx = voxels_[v];
       const Payload* pl = payloads_[v].get();
       if (pl) {
-        payload_bytes += sizeof(Payload);
+        payload_bytes += sizeof(Payload) + (pl->route ? sizeof(Plane<Scalar>) : 0);
         ++s.plane_records;
         s.points_held += static_cast<std::size_t>(pl->acc.size());
       }
@@ -380,7 +407,8 @@ class VoxelMap {
     const std::size_t n = settings_.max_voxels;
     if (n == 0) return 0;
     const std::size_t per_voxel =
-        sizeof(Voxel) + sizeof(std::unique_ptr<Payload>) + sizeof(Payload) + 2 * sizeof(std::uint32_t);
+        sizeof(Voxel) + sizeof(std::unique_ptr<Payload>) + sizeof(Payload) + 2 * sizeof(std::uint32_t) +
+        (settings_.assign_by_projection ? sizeof(Plane<Scalar>) : 0);
     return table_.bytesHeld() + n * per_voxel + forest_.bytesHeld();
   }
 
@@ -498,8 +526,8 @@ class VoxelMap {
   }
 
   /// Writes the whole map — settings, voxels, forest, planes, covariances, moments — in vmpp's
-  /// binary format (version 1): "VMPPMAP\0", u32 version, u32 sizeof(Scalar), u32 byte-order mark,
-  /// the payload, and a 64-bit FNV-1a checksum of everything after the magic. Throws
+  /// binary format (version kFileVersion): "VMPPMAP\0", u32 version, u32 sizeof(Scalar), u32
+  /// byte-order mark, the payload, and a 64-bit FNV-1a checksum of everything after the magic. Throws
   /// std::runtime_error when the stream fails.
   void save(std::ostream& out) const {
     detail::ByteWriter w;
@@ -528,6 +556,7 @@ class VoxelMap {
     w.put(st.change_hits);
     w.put(st.change_gate_sigma);
     w.put(st.face_margin_sigma);
+    w.put(static_cast<std::uint8_t>(st.assign_by_projection));
     w.put(stamp_);
     w.put(static_cast<std::uint64_t>(voxels_.size()));
     for (std::uint32_t v = 0; v < voxels_.size(); ++v) {
@@ -545,16 +574,17 @@ class VoxelMap {
       w.put(static_cast<std::uint8_t>(pl.has_plane));
       w.put(static_cast<std::uint8_t>(pl.reliable));
       w.put(static_cast<std::uint8_t>(pl.plane.mainAxis()));
+      w.put(static_cast<std::uint8_t>(pl.route ? 1 : 0));
+      if (pl.route) {
+        w.put(static_cast<std::uint8_t>(pl.route->mainAxis()));
+        putMatrix(w, pl.route->anchor());
+        putMatrix(w, pl.route->params());
+        putMatrix(w, pl.route->covariance());
+      }
       putMatrix(w, pl.plane.anchor());
       putMatrix(w, pl.plane.params());
       putMatrix(w, pl.plane.covariance());
-      const auto raw = pl.acc.rawState();
-      putMatrix(w, raw.anchor);
-      putMatrix(w, raw.mean);
-      putMatrix(w, raw.scatter);
-      putMatrix(w, raw.cov_moments);
-      w.put(raw.count);
-      w.put(static_cast<std::uint8_t>(raw.anchored));
+      putAccumulator(w, pl.acc);
     }
     const std::uint64_t sum = detail::fnv1a64(w.bytes().data(), w.bytes().size());
     w.put(sum);
@@ -613,6 +643,7 @@ class VoxelMap {
     st.change_hits = r.get<std::uint32_t>();
     st.change_gate_sigma = r.get<Scalar>();
     st.face_margin_sigma = r.get<Scalar>();
+    st.assign_by_projection = r.get<std::uint8_t>() != 0;
     VoxelMap map = [&] {
       try {
         return VoxelMap(st);
@@ -652,17 +683,20 @@ class VoxelMap {
         pl->reliable = r.get<std::uint8_t>() != 0;
         const auto axis = r.get<std::uint8_t>();
         if (axis > 2) throw std::runtime_error(id("invalid main axis"));
+        if (r.get<std::uint8_t>() != 0) {
+          const auto route_axis = r.get<std::uint8_t>();
+          if (route_axis > 2) throw std::runtime_error(id("invalid main axis of the routing plane"));
+          const Vector3 route_anchor = getMatrix<Vector3>(r), route_params = getMatrix<Vector3>(r);
+          const Matrix3 route_cov = getMatrix<Matrix3>(r);
+          if (!(route_anchor.allFinite() && route_params.allFinite() && route_cov.allFinite()))
+            throw std::runtime_error(id("invalid routing plane"));
+          pl->route =
+              std::make_unique<Plane<Scalar>>(static_cast<Axis>(route_axis), route_anchor, route_params, route_cov);
+        }
         const Vector3 anchor = getMatrix<Vector3>(r), params = getMatrix<Vector3>(r);
         const Matrix3 cov = getMatrix<Matrix3>(r);
         pl->plane = Plane<Scalar>(static_cast<Axis>(axis), anchor, params, cov);
-        typename PlaneAccumulator<Scalar>::RawState raw;
-        raw.anchor = getMatrix<Vector3>(r);
-        raw.mean = getMatrix<Vector3>(r);
-        raw.scatter = getMatrix<Matrix3>(r);
-        raw.cov_moments = getMatrix<typename PlaneAccumulator<Scalar>::MomentMatrix>(r);
-        raw.count = r.get<std::uint64_t>();
-        raw.anchored = r.get<std::uint8_t>() != 0;
-        auto acc = PlaneAccumulator<Scalar>::fromRawState(raw);
+        auto acc = getAccumulator(r);
         if (!acc) throw std::runtime_error(id("invalid moments"));
         pl->acc = *acc;
         payload = std::move(pl);
@@ -703,6 +737,9 @@ class VoxelMap {
     bool has_plane = false;
     bool reliable = false;  // λ_mid ≥ reliable_extent_ratio·λ_min: may take part in eq. 9
     bool stale = false;     // points added since the last fit (only within an insert; see addedPoint)
+    // assign_by_projection: the fit points are keyed by while collecting (allocated with the first
+    // one, so that a map without the setting pays a pointer per record; null: none yet, or not planar).
+    std::unique_ptr<Plane<Scalar>> route;
     PlaneAccumulator<Scalar> acc;
     explicit Payload(const Vector3& anchor) : acc(anchor) {}
   };
@@ -722,7 +759,7 @@ class VoxelMap {
   static_assert(sizeof(void*) != 8 || sizeof(Voxel) == 32, "a voxel record is half a cache line");
 
   static constexpr char kMagic[8] = {'V', 'M', 'P', 'P', 'M', 'A', 'P', '\0'};
-  static constexpr std::uint32_t kFileVersion = 2;  // 2: face_margin_sigma
+  static constexpr std::uint32_t kFileVersion = 3;  // 2: face_margin_sigma; 3: assign_by_projection
   static constexpr std::uint32_t kByteOrderMark = 0x01020304u;
 
   template <typename M>
@@ -734,6 +771,25 @@ class VoxelMap {
     M m;
     for (Eigen::Index i = 0; i < m.size(); ++i) m.data()[i] = r.get<Scalar>();
     return m;
+  }
+  static void putAccumulator(detail::ByteWriter& w, const PlaneAccumulator<Scalar>& acc) {
+    const auto raw = acc.rawState();
+    putMatrix(w, raw.anchor);
+    putMatrix(w, raw.mean);
+    putMatrix(w, raw.scatter);
+    putMatrix(w, raw.cov_moments);
+    w.put(raw.count);
+    w.put(static_cast<std::uint8_t>(raw.anchored));
+  }
+  static std::optional<PlaneAccumulator<Scalar>> getAccumulator(detail::ByteReader& r) {
+    typename PlaneAccumulator<Scalar>::RawState raw;
+    raw.anchor = getMatrix<Vector3>(r);
+    raw.mean = getMatrix<Vector3>(r);
+    raw.scatter = getMatrix<Matrix3>(r);
+    raw.cov_moments = getMatrix<typename PlaneAccumulator<Scalar>::MomentMatrix>(r);
+    raw.count = r.get<std::uint64_t>();
+    raw.anchored = r.get<std::uint8_t>() != 0;
+    return PlaneAccumulator<Scalar>::fromRawState(raw);
   }
 
   void clearKeepingCapacity() {
@@ -826,6 +882,51 @@ class VoxelMap {
       pl.stale = true;
       stale_.push_back(v);
     }
+    if (settings_.assign_by_projection && voxels_[v].state == State::kCollecting && isRouteCount(n)) {
+      freshPlane(v, res);
+      Payload* q = payloads_[v].get();
+      if (!q || voxels_[v].state != State::kCollecting) return;
+      if (!q->has_plane) q->route.reset();
+      else if (q->route) *q->route = q->plane;
+      else q->route = std::make_unique<Plane<Scalar>>(q->plane);
+    }
+  }
+
+  /// n = points_to_first_fit · 2^k: the counts at which a collecting voxel's routing plane is
+  /// renewed (assign_by_projection).
+  bool isRouteCount(std::uint64_t n) const noexcept {
+    const std::uint64_t f = settings_.points_to_first_fit;
+    if (n < f || n % f != 0) return false;
+    const std::uint64_t m = n / f;
+    return (m & (m - 1)) == 0;
+  }
+
+  /// assign_by_projection: the key of p's most likely point on the plane of voxel v (its father's
+  /// when converged, its routing fit while collecting), when p is within 3σ of that plane, the
+  /// plane is known better than the point there (a fit that leaves a direction open, such as one
+  /// of points on a line, is not) and the key differs (returns true); otherwise leaves key and v
+  /// alone.
+  bool routeByProjection(const Vector3& p, const Matrix3& cov, VoxelKey& key, std::uint32_t& v) const {
+    const Voxel& vx = voxels_[v];
+    const Plane<Scalar>* plane = nullptr;
+    if (vx.state == State::kConverged && vx.match) plane = &vx.match->plane;
+    else if (vx.state == State::kCollecting && payloads_[v] && payloads_[v]->route)
+      plane = payloads_[v]->route.get();
+    if (!plane) return false;
+    Scalar var_plane;
+    const Scalar h = plane->signedDistanceAndVariance(p, var_plane);
+    const Vector3& n = plane->normal();
+    const Vector3 cn = cov.template selfadjointView<Eigen::Upper>() * n;
+    const Scalar var = n.dot(cn);
+    if (!(var_plane <= var)) return false;
+    // Within 3σ of the plane (further off, p is not of this surface), and not within rounding of
+    // it: a point on the plane, e.g. a noise-free one on a voxel face, keeps its own key.
+    if (!(var > Scalar(0)) || !(h * h < Scalar(9) * var) || !(h * h > Scalar(1e-6) * var)) return false;
+    const auto routed = voxelKeyOf<Scalar>(Vector3(p - cn * (h / var)), settings_.voxel_size_m);
+    if (!routed || *routed == key) return false;
+    key = *routed;
+    v = table_.find(key);
+    return true;
   }
 
   /// Voxel v's plane state as a refit per point would have left it (a stale fit is refreshed).
@@ -965,6 +1066,7 @@ class VoxelMap {
     if (n >= settings_.points_to_converge) {
       if (pl.has_plane) {
         vx.state = State::kConverged;
+        pl.route.reset();  // a converged voxel keys by its father's plane
         newly_converged_.push_back(v);
       } else if (settings_.change_hits > 0) {
         // Change detection: not a plane may be two surfaces, one of them gone (see change_hits).
@@ -1159,12 +1261,14 @@ void VoxelMap<Scalar>::insertOne(const Vector3& p, const Matrix3& cov, InsertRes
     ++res.rejected_invalid;
     return;
   }
-  const auto key = voxelKeyOf<Scalar>(p, settings_.voxel_size_m);
+  auto key = voxelKeyOf<Scalar>(p, settings_.voxel_size_m);
   if (!key) {
     ++res.rejected_range;
     return;
   }
   std::uint32_t v = table_.find(*key);
+  if (settings_.assign_by_projection && v != VoxelHashTable::kEmpty && routeByProjection(p, cov, *key, v))
+    ++res.routed;
   if (v == VoxelHashTable::kEmpty) {
     if (settings_.max_voxels > 0 && voxels_.size() >= settings_.max_voxels) {
       const auto batch = static_cast<std::size_t>(std::ceil(settings_.eviction_fraction * double(settings_.max_voxels)));
