@@ -61,6 +61,10 @@ int main(int argc, char** argv) {
   app.add_option("--downsample", lio.downsample_leaf_m, "voxel-grid leaf for each scan, m")->check(CLI::PositiveNumber);
   app.add_option("--iterations", lio.max_iterations, "IESKF iterations per scan")->check(CLI::PositiveNumber);
   app.add_flag("--no-merging", no_merging, "keep every voxel's plane (no fathers)");
+  app.add_option("--assign-by-projection", lio.map.assign_by_projection,
+                 "key each point by its most likely point on the local plane, not by its own coordinates "
+                 "(VoxelMapSettings::assign_by_projection)")
+      ->capture_default_str();
   app.add_option("--change-detection", lio.map.change_hits,
                  "re-open converged voxels contradicted by this many points from one side (0: off)");
   app.add_option("--max-voxels", lio.map.max_voxels, "memory bound: most voxels the map keeps (0: unbounded)");
@@ -157,7 +161,7 @@ int main(int argc, char** argv) {
        << ", \"ms_simulate_median\": " << percentile(ms_sim, 0.5) << ", \"peak_rss_mb\": " << double(ru.ru_maxrss) / 1024.0
        << ", \"fathers\": " << st.fathers << ", \"planar_voxels\": " << st.planar_voxels << ", \"unsure_scans\": " << unsure << ", \"reopened_voxels\": " << reopened << ", \"restarted_voxels\": " << restarted
        << ", \"scene\": \"" << (kitti_dir.empty() ? scene : std::string("kitti")) << "\", \"lidar\": \"" << lidar
-       << "\", \"change_detection\": " << lio.map.change_hits << ", \"merging\": " << (no_merging ? "false" : "true") << ", \"fusion\": \"" << fusion << "\"}";
+       << "\", \"change_detection\": " << lio.map.change_hits << ", \"merging\": " << (no_merging ? "false" : "true") << ", \"assign_by_projection\": " << (lio.map.assign_by_projection ? "true" : "false") << ", \"fusion\": \"" << fusion << "\"}";
     if (!summary_path.empty()) {
       std::ofstream sf(summary_path);
       sf << js.str() << '\n';

@@ -113,6 +113,10 @@ int main(int argc, char** argv) {
                  "a plane fit whose slope variance exceeds this is rejected")
       ->check(CLI::PositiveNumber);
   app.add_flag("--no-merging", no_merging, "keep every voxel's plane (no fathers)");
+  app.add_option("--assign-by-projection", map_settings.assign_by_projection,
+                 "key each point by its most likely point on the local plane, not by its own coordinates "
+                 "(VoxelMapSettings::assign_by_projection)")
+      ->capture_default_str();
   app.add_option("--change-detection", map_settings.change_hits,
                  "re-open converged voxels contradicted by this many points from one side (0: off, the paper's map)")
       ->capture_default_str();
@@ -363,7 +367,7 @@ int main(int argc, char** argv) {
        << ", \"shared_plane_errors\": " << (lo.align.shared_plane_errors ? "true" : "false")
        << ", \"trace_admission\": " << (lo.trace_admission ? "true" : "false") << ", \"waiting_points\": " << odom.waitingPoints()
        << ", \"static_scans\": " << static_scans << ", \"threads\": " << lo.threads << ", \"change_detection\": " << map_settings.change_hits
-       << ", \"reopened_voxels\": " << reopened << ", \"restarted_voxels\": " << restarted << ", \"merging\": " << (no_merging ? "false" : "true") << ", \"fusion\": \"" << fusion << "\"";
+       << ", \"reopened_voxels\": " << reopened << ", \"restarted_voxels\": " << restarted << ", \"merging\": " << (no_merging ? "false" : "true") << ", \"assign_by_projection\": " << (map_settings.assign_by_projection ? "true" : "false") << ", \"fusion\": \"" << fusion << "\"";
     if (sim) js << ", \"scene\": \"" << scene << "\", \"lidar\": \"" << lidar << "\", \"deskew\": \"" << deskew_mode << "\", \"deskew_passes\": " << deskew_passes;
     js << "}";
     if (!summary_path.empty()) {
