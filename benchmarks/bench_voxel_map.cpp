@@ -180,6 +180,29 @@ void BM_BuildFaceMargin(benchmark::State& state) {
   state.counters["shared_per_point"] = double(shared) / double(n);
 }
 
+/// Build a map from scratch out of n scene points with the points keyed by their own coordinates
+/// (arg 1 = 0) or by their projection onto the local plane (= 1, the default): the ratio is what
+/// VoxelMapSettings::assign_by_projection costs (a projection per point that lands in a voxel with
+/// a plane, a refit at 10, 20 and 40 points, the plane records of the routing fits).
+void BM_BuildAssignByProjection(benchmark::State& state) {
+  const auto n = std::size_t(state.range(0));
+  const double side = sideFor(n);
+  const Cloud scene = trajectoryOrder(makeScene(n, side, 1), side);
+  std::size_t routed = 0, bytes = 0;
+  for (auto _ : state) {
+    vmpp::VoxelMapSettings<double> s;
+    s.assign_by_projection = state.range(1) != 0;
+    vmpp::VoxelMapd map(s);
+    const auto res = map.insert(scene.p, scene.cov);
+    routed = res.routed;
+    bytes = map.stats().bytes_held;
+    benchmark::DoNotOptimize(res);
+  }
+  state.SetItemsProcessed(state.iterations() * std::int64_t(n));
+  state.counters["routed_per_point"] = double(routed) / double(n);
+  state.counters["bytes_held"] = double(bytes);
+}
+
 /// Build a map from scratch out of n scene points with change detection off (arg 1 = 0) or on
 /// (change_hits = 5): the ratio is what change detection costs where nothing changes — the score
 /// of every point that lands in a converged voxel, and the voxels that fail the planarity test
@@ -221,5 +244,6 @@ BENCHMARK(BM_ConvergeAndMerge)
 
 BENCHMARK(BM_BuildFaceMargin)->ArgsProduct({{100000, 1000000}, {0, 3}})->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_BuildChangeDetection)->ArgsProduct({{100000, 1000000}, {0, 5}})->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_BuildAssignByProjection)->ArgsProduct({{100000, 1000000}, {0, 1}})->Unit(benchmark::kMillisecond);
 
 BENCHMARK_MAIN();
