@@ -275,8 +275,10 @@ TEMPLATE_TEST_CASE("an insert leaves the map that a refit after every point give
   // point: both maps must hold the same voxels, states and planes, bit for bit. Merging is off
   // (it runs at the end of each insert, so the batching would change the merge order), and the
   // map has no voxel bound (eviction order follows the insert count). The face margin shares
-  // points across the room's walls, which lie on voxel faces, and change detection re-opens and
-  // restarts voxels when the ramp and a wall move.
+  // points across the room's walls, which lie on voxel faces, change detection re-opens and
+  // restarts voxels when the ramp and a wall move, and points are keyed by their projection onto
+  // the planes (assign_by_projection), collecting voxels' by the fit they had at 5, 10, 20 and 40
+  // points.
   using S = TestType;
   auto rng = vmpp_test::makeRng(131);
   vmpp::VoxelMapSettings<S> st;
@@ -294,6 +296,7 @@ TEMPLATE_TEST_CASE("an insert leaves the map that a refit after every point give
     a.margin_shared += r.margin_shared;
     a.reopened += r.reopened;
     a.restarted_nonplanar += r.restarted_nonplanar;
+    a.routed += r.routed;
   };
   const std::size_t batch = 2500;
   for (std::size_t b = 0; b < all.p.size(); b += batch) {
@@ -306,11 +309,14 @@ TEMPLATE_TEST_CASE("an insert leaves the map that a refit after every point give
     add(sum_s, single.insert(std::vector<vmpp::Vec3<S>>{all.p[i]}, std::vector<vmpp::Mat3<S>>{all.cov[i]}));
   REQUIRE(single.checkInvariants().empty());
   INFO(sum_b.margin_shared << " shared across faces, " << sum_b.newly_converged << " converged, " << sum_b.reopened
-                           << " re-opened, " << sum_b.restarted_nonplanar << " restarted");
+                           << " re-opened, " << sum_b.restarted_nonplanar << " restarted, " << sum_b.routed
+                           << " routed");
   CHECK(sum_b.margin_shared > 1000);  // the cases the deferral must get right are there
   CHECK(sum_b.reopened > 10);
   CHECK(sum_b.restarted_nonplanar > 10);
+  CHECK(sum_b.routed > 100);
   CHECK(sum_b.accepted == sum_s.accepted);
+  CHECK(sum_b.routed == sum_s.routed);
   CHECK(sum_b.newly_converged == sum_s.newly_converged);
   CHECK(sum_b.margin_shared == sum_s.margin_shared);
   CHECK(sum_b.reopened == sum_s.reopened);
