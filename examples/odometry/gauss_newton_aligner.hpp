@@ -186,9 +186,8 @@ AlignResult alignToMap(const vmpp::PointToPlaneMatcher<double>& matcher, const C
     const Eigen::LDLT<Eigen::Matrix<double, 6, 6>> ldlt(H);
     const Eigen::Matrix<double, 6, 1> delta = -ldlt.solve(g);
     if (!delta.allFinite()) return res;
-    const bool last = it + 1 == s.max_iterations ||
-                      (delta.head<3>().norm() < s.converged_rotation_rad && delta.tail<3>().norm() < s.converged_translation_m);
-    const Eigen::Matrix<double, 6, 6> cov_gate_used = cov_gate;
+    const bool converged =
+        delta.head<3>().norm() < s.converged_rotation_rad && delta.tail<3>().norm() < s.converged_translation_m;
     Eigen::Matrix3d R = res.T_world_body.linear() * vmpp::so3Exp<double>(delta.head<3>());
     const Eigen::JacobiSVD<Eigen::Matrix3d> svd(R, Eigen::ComputeFullU | Eigen::ComputeFullV);
     R = svd.matrixU() * svd.matrixV().transpose();  // keep R orthonormal
@@ -197,11 +196,11 @@ AlignResult alignToMap(const vmpp::PointToPlaneMatcher<double>& matcher, const C
     res.covariance = ldlt.solve(Eigen::Matrix<double, 6, 6>::Identity());
     // The returned covariance, at the last iteration: with the shared plane errors (the gate of
     // the iterations keeps H⁻¹).
-    if (last && s.shared_plane_errors)
-      sharedPlanePoseCovariance(residuals, cov_gate_used, s.huber_k, H, prior_information, res.covariance);
+    if ((converged || it + 1 == s.max_iterations) && s.shared_plane_errors)
+      sharedPlanePoseCovariance(residuals, cov_gate, s.huber_k, H, prior_information, res.covariance);
     prior *= 0.25;  // σ halves
     cov_gate = prior + res.covariance;
-    if (delta.head<3>().norm() < s.converged_rotation_rad && delta.tail<3>().norm() < s.converged_translation_m) {
+    if (converged) {
       res.converged = true;
       return res;
     }
