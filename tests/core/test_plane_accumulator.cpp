@@ -1,6 +1,7 @@
 // PlaneAccumulator (eq. 4–8): the fit against a batch least-squares solve, ∂n/∂pᵢ against numeric
 // differentiation, the O(1) covariance against the per-point sum, merge against accumulating the
-// union, Monte Carlo NEES per main axis / near 45° / far from the origin, and degenerate input.
+// union, weighted points (the weighted fit, shares of a point that meet equal the whole point),
+// Monte Carlo NEES per main axis / near 45° / far from the origin, and degenerate input.
 #include <catch2/catch.hpp>
 
 #include <vector>
@@ -211,6 +212,145 @@ TEST_CASE("merge equals accumulating the union", "[accumulator][merge]") {
   CHECK(empty.mean() == Eigen::Vector3d(1, 2, 3));
 }
 
+TEST_CASE("weighted points: the weighted least-squares plane, each share's noise counted by its weight",
+          "[accumulator][weights]") {
+  // Batch reference: minimise Σᵢ wᵢ(n·qᵢ + wᵢ′)² at a fixed anchor and main axis; with compensation
+  // the expected noise scatter Σᵢ wᵢΣ_pᵢ − (1/W)·Σᵢ wᵢ²Σ_pᵢ comes off A's (u, v) block and e.
+  auto rng = vmpp_test::makeRng(36);
+  for (const Eigen::Vector3d& n : {unitNormal(0.9, 0.2, 0.1), unitNormal(0.2, -0.3, 1), unitNormal(0.7, 0.05, 0.72)}) {
+    const TruePlane tp{n, Eigen::Vector3d(-20, 35, 4)};
+    const auto pts = noisyPatch(rng, tp, 70, 1.2, 0.005, 0.03);
+    std::vector<double> w;
+    for (std::size_t i = 0; i < pts.size(); ++i) w.push_back(i % 3 == 0 ? 1.0 : vmpp_test::uniform(rng, 0.05, 1.0));
+    for (const bool compensate : {false, true}) {
+      PlaneAccumulatord acc;
+      for (std::size_t i = 0; i < pts.size(); ++i) REQUIRE(acc.add(pts[i].p, pts[i].cov, w[i]));
+      const auto fit = acc.fit(fitMode(compensate));
+      REQUIRE(fit.has_value());
+      CHECK(fit->noise_compensated == compensate);
+      CHECK(acc.size() == pts.size());
+      double W = 0;
+      for (const double wi : w) W += wi;
+      CHECK(std::abs(acc.weight() - W) < 1e-12 * W);
+      const Axis k = fit->plane.mainAxis();
+      const auto idx = vmpp::uvwIndices(k);
+      const Eigen::Vector3d c = fit->plane.anchor();
+      Eigen::Matrix3d A = Eigen::Matrix3d::Zero(), Dw = Eigen::Matrix3d::Zero(), Dw2 = Eigen::Matrix3d::Zero();
+      Eigen::Vector3d e = Eigen::Vector3d::Zero();
+      for (std::size_t i = 0; i < pts.size(); ++i) {
+        const Eigen::Vector3d r = pts[i].p - c;
+        const Eigen::Vector3d q(r(idx[0]), r(idx[1]), 1.0);
+        A += w[i] * q * q.transpose();
+        e -= w[i] * q * r(idx[2]);
+        Dw += w[i] * pts[i].cov;
+        Dw2 += w[i] * w[i] * pts[i].cov;
+      }
+      if (compensate) {
+        const Eigen::Matrix3d P = vmpp::uvwPermutation<double>(k);
+        const Eigen::Matrix3d D = P * (Dw - Dw2 / W) * P.transpose();
+        A.topLeftCorner<2, 2>() -= D.topLeftCorner<2, 2>();
+        e.head<2>() += D.block<2, 1>(0, 2);
+      }
+      const Eigen::Vector3d ref = A.ldlt().solve(e);
+      CHECK(relativeError(fit->plane.params().head<2>(), ref.head<2>()) < 1e-9);
+      CHECK(std::abs(fit->plane.delta() - ref(2)) < 1e-12);
+      CHECK(relativeError(acc.sumOfPointCovariances(), Dw) < 1e-12);
+      // The covariance: Σᵢ wᵢ·JᵢΣᵢJᵢᵀ (Jᵢ = fitJacobianWrtPoint; the weighted fit moves by wᵢJᵢ
+      // with pᵢ), which bounds the weighted fit's own Σᵢ wᵢ²·JᵢΣᵢJᵢᵀ from above.
+      Eigen::Matrix3d by_w = Eigen::Matrix3d::Zero(), by_w2 = Eigen::Matrix3d::Zero();
+      for (std::size_t i = 0; i < pts.size(); ++i) {
+        const Eigen::Matrix3d J = vmpp::fitJacobianWrtPoint(*fit, pts[i].p);
+        by_w += w[i] * J * pts[i].cov * J.transpose();
+        by_w2 += w[i] * w[i] * J * pts[i].cov * J.transpose();
+      }
+      CHECK(relativeError(fit->plane.covariance(), by_w) < 1e-9);
+      CHECK(Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d>(fit->plane.covariance() - by_w2).eigenvalues().minCoeff() >
+            -1e-12 * by_w2.norm());
+    }
+  }
+}
+
+TEST_CASE("the raw state holds the weights: round trip, and impossible weight sums rejected", "[accumulator][weights]") {
+  auto rng = vmpp_test::makeRng(38);
+  const auto pts = noisyPatch(rng, TruePlane{unitNormal(0.1, 0.2, 1), Eigen::Vector3d(3, 4, 5)}, 40, 1.0, 0.01, 0.02);
+  PlaneAccumulatord acc;
+  for (std::size_t i = 0; i < pts.size(); ++i) REQUIRE(acc.add(pts[i].p, pts[i].cov, i % 2 ? 0.5 : 1.0));
+  const auto raw = acc.rawState();
+  CHECK(raw.shed == 20 * 0.5);
+  const auto back = PlaneAccumulatord::fromRawState(raw);
+  REQUIRE(back.has_value());
+  CHECK(back->weight() == acc.weight());
+  const auto f1 = acc.fit(), f2 = back->fit();
+  REQUIRE(f1.has_value());
+  REQUIRE(f2.has_value());
+  CHECK(f1->plane.params() == f2->plane.params());
+  CHECK(f1->plane.covariance() == f2->plane.covariance());
+  auto bad = raw;
+  bad.shed = -0.1;  // a weight above 1
+  CHECK_FALSE(PlaneAccumulatord::fromRawState(bad).has_value());
+  bad.shed = 40.0;  // weights summing to 0
+  CHECK_FALSE(PlaneAccumulatord::fromRawState(bad).has_value());
+  bad = raw;
+  bad.shed_cov(3) = -1e-6;  // a negative variance share
+  CHECK_FALSE(PlaneAccumulatord::fromRawState(bad).has_value());
+  bad = raw;
+  bad.shed_cov(1) = std::numeric_limits<double>::quiet_NaN();
+  CHECK_FALSE(PlaneAccumulatord::fromRawState(bad).has_value());
+}
+
+TEST_CASE("shares of every point that meet in one accumulator equal the whole points", "[accumulator][weights][merge]") {
+  // VoxelMap's face margin splits a point between voxels with weights summing to 1; a father of
+  // all of them must hold the point once, with its noise once.
+  auto rng = vmpp_test::makeRng(37);
+  for (int trial = 0; trial < 10; ++trial) {
+    const TruePlane tp{vmpp_test::unitVec(rng), 20.0 * vmpp_test::gaussVec(rng)};
+    const auto pts = noisyPatch(rng, tp, 80, 2.0, 0.005, 0.03);
+    PlaneAccumulatord whole, a(tp.centre + Eigen::Vector3d(0.3, 0, 0)), b, c;
+    std::uint64_t adds = 0;
+    for (std::size_t i = 0; i < pts.size(); ++i) {
+      REQUIRE(whole.add(pts[i].p, pts[i].cov));
+      if (i % 4 == 0) {  // whole in a
+        REQUIRE(a.add(pts[i].p, pts[i].cov));
+        adds += 1;
+      } else if (i % 4 == 1) {  // halves in a and b
+        REQUIRE(a.add(pts[i].p, pts[i].cov, 0.5));
+        REQUIRE(b.add(pts[i].p, pts[i].cov, 0.5));
+        adds += 2;
+      } else {  // three random shares
+        const double u1 = vmpp_test::uniform(rng, 0.1, 0.6), u2 = vmpp_test::uniform(rng, 0.1, 0.3);
+        REQUIRE(a.add(pts[i].p, pts[i].cov, u1));
+        REQUIRE(b.add(pts[i].p, pts[i].cov, u2));
+        REQUIRE(c.add(pts[i].p, pts[i].cov, 1.0 - u1 - u2));
+        adds += 3;
+      }
+    }
+    PlaneAccumulatord merged = b;
+    REQUIRE(merged.merge(c));
+    REQUIRE(merged.merge(a));
+    CHECK(merged.size() == adds);
+    CHECK(std::abs(merged.weight() - double(pts.size())) < 1e-12 * double(pts.size()));
+    CHECK(relativeError(merged.mean(), whole.mean()) < 1e-12);
+    CHECK(relativeError(merged.scatter(), whole.scatter()) < 1e-9);
+    CHECK(relativeError(merged.sumOfPointCovariances(), whole.sumOfPointCovariances()) < 1e-12);
+    for (const bool compensate : {false, true}) {
+      const auto fm = merged.fit(fitMode(compensate)), fw = whole.fit(fitMode(compensate));
+      REQUIRE(fm.has_value());
+      REQUIRE(fw.has_value());
+      REQUIRE(fm->plane.mainAxis() == fw->plane.mainAxis());
+      const auto fm_at = fm->plane.reanchored(fw->plane.anchor());
+      // Exactly equal without compensation. With it, the expected noise scatter of the shares
+      // differs from the whole's by (1/N)·Σᵢ(Σ_k w_k(1 − w_k))Σ_pᵢ — a point's shares are treated
+      // as independent noises in the (1/W) term —, about 1/N of the compensation, which is itself
+      // about one σ of the slopes at 45°: measured at most 0.002σ here (80 points).
+      const double tol = compensate ? 0.01 : 1e-9;
+      const Eigen::Vector3d d = fm_at.params() - fw->plane.params();
+      INFO("compensate " << compensate << ", difference in σ: " << d.cwiseQuotient(fw->plane.covariance().diagonal().cwiseSqrt()).transpose());
+      CHECK(d.cwiseAbs().cwiseQuotient(fw->plane.covariance().diagonal().cwiseSqrt()).maxCoeff() < tol);
+      CHECK(relativeError(fm_at.covariance(), fw->plane.covariance()) < (compensate ? 0.01 : 1e-9));
+    }
+  }
+}
+
 namespace {
 
 struct McResult {
@@ -396,7 +536,9 @@ TEMPLATE_TEST_CASE("degenerate input gives no fit and rejected points leave the 
   CHECK_FALSE(good.add(V(0, 0, 0), corr_cov));
   CHECK_FALSE(good.add(V(0, 0, 0), M::Constant(inf)));
   CHECK_FALSE(good.add(V(S(4) * vmpp::detail::maxMagnitude<S>(), 0, 0), cov));  // absurd magnitude vs the anchor
+  for (const S w : {S(0), S(-0.5), S(1.5), nan, inf}) CHECK_FALSE(good.add(V(0, 0, 0), cov, w));  // weight outside (0, 1]
   CHECK(same_state(good, before));
+  CHECK(good.weight() == S(30));
   const auto fit = good.fit();
   REQUIRE(fit.has_value());
   CHECK(fit->plane.params().allFinite());

@@ -112,12 +112,19 @@ class PlaneAccumulator {
   /// Empty, anchored at `anchor` (e.g. a voxel centre).
   explicit PlaneAccumulator(const Vector3& anchor) : anchor_(anchor), anchored_(anchor.allFinite()) {}
 
-  /// Adds a world point with its world covariance (m²; the upper triangle is read). Returns false,
-  /// leaving the accumulator unchanged, when the point or covariance is not finite, the covariance
-  /// has a negative variance or a correlation beyond ±1, or a magnitude is beyond
-  /// detail::maxMagnitude relative to the anchor.
-  bool add(const Vector3& p_world, const Matrix3& cov_world) {
+  /// Adds a world point with its world covariance (m²; the upper triangle is read) and a weight
+  /// w in (0, 1] (default 1): the fit is then the weighted least-squares plane (Σᵢ wᵢ·residualᵢ²
+  /// minimised). Weights are for one point split into shares (weights summing to 1) between
+  /// several accumulators, as VoxelMap's face margin does: the union of all the shares (merge)
+  /// is exactly the accumulator of the whole point, fit and eq. 8 covariance alike. The covariance
+  /// counts each share's noise as wᵢ·Σ_pᵢ: exact for a point whose shares all meet (they carry one
+  /// noise), and conservative where a share is alone (its own contribution is wᵢ²·Σ_pᵢ).
+  /// Returns false, leaving the accumulator unchanged, when the point
+  /// or covariance is not finite, the covariance has a negative variance or a correlation beyond
+  /// ±1, a magnitude is beyond detail::maxMagnitude relative to the anchor, or w is outside (0, 1].
+  bool add(const Vector3& p_world, const Matrix3& cov_world, Scalar weight = Scalar(1)) {
     if (!p_world.allFinite() || !cov_world.allFinite()) return false;
+    if (!(weight > Scalar(0) && weight <= Scalar(1))) return false;
     // Relative to the anchor; the first point of an unanchored accumulator becomes the anchor.
     Vector3 r = Vector3::Zero();
     if (anchored_) r = p_world - anchor_;
@@ -136,18 +143,30 @@ class PlaneAccumulator {
       anchored_ = true;
     }
     ++count_;
-    const Scalar n = countAsScalar(count_);
-    // Welford update of mean and scatter (relative to the anchor).
+    Eigen::Matrix<Scalar, 6, 1> s;
+    s << c00, c01, c02, c11, c12, c22;
     const Vector3 d = r - mean_;
-    mean_ += d / n;
-    scatter_.noalias() += ((n - Scalar(1)) / n) * (d * d.transpose());
-    // Eq. 8 moments: C += m(p̃)·s(Σ)ᵀ, one column at a time (GCC -O3 vectorises the outer-product
-    // expression poorly for float: 25 ns against 18 ns per add, measured).
+    if (weight == Scalar(1)) {
+      // Welford update of mean and scatter (relative to the anchor); W − 1 → W.
+      const Scalar n = weight_sum();
+      mean_ += d / n;
+      scatter_.noalias() += ((n - Scalar(1)) / n) * (d * d.transpose());
+    } else {
+      // West's weighted update: W → W + w, mean += (w/W′)·d, scatter += (w·W/W′)·d·dᵀ.
+      const Scalar w_before = weight_sum() - Scalar(1);
+      shed_ += Scalar(1) - weight;
+      const Scalar n = w_before + weight;
+      mean_ += d * (weight / n);
+      scatter_.noalias() += (weight * w_before / n) * (d * d.transpose());
+      // Σᵢ wᵢ(1 − wᵢ)·Σ_pᵢ: the moments' Σᵢ wᵢ·Σ_pᵢ less this is Σᵢ wᵢ²·Σ_pᵢ (noise compensation).
+      shed_cov_ += (weight * (Scalar(1) - weight)) * s;
+      s *= weight;
+    }
+    // Eq. 8 moments: C += m(p̃)·(w·s(Σ))ᵀ, one column at a time (GCC -O3 vectorises the
+    // outer-product expression poorly for float: 25 ns against 18 ns per add, measured).
     Eigen::Matrix<Scalar, 10, 1> m;
     m << r.x() * r.x(), r.x() * r.y(), r.x() * r.z(), r.y() * r.y(), r.y() * r.z(), r.z() * r.z(), r.x(), r.y(),
         r.z(), Scalar(1);
-    Eigen::Matrix<Scalar, 6, 1> s;
-    s << c00, c01, c02, c11, c12, c22;
     for (int j = 0; j < 6; ++j) cov_moments_.col(j) += s(j) * m;
     return true;
   }
@@ -163,14 +182,16 @@ class PlaneAccumulator {
     }
     const Vector3 delta = other.anchor_ - anchor_;  // other-relative → this-relative: r + delta
     if (!(delta.cwiseAbs().maxCoeff() <= detail::maxMagnitude<Scalar>())) return false;
-    const Scalar na = countAsScalar(count_);
-    const Scalar nb = countAsScalar(other.count_);
+    const Scalar na = weight_sum();
+    const Scalar nb = other.weight_sum();
     const Scalar nt = na + nb;
     const Vector3 dmu = (other.mean_ + delta) - mean_;
     mean_ += dmu * (nb / nt);
     scatter_ += other.scatter_ + (na * nb / nt) * (dmu * dmu.transpose());
     cov_moments_.noalias() += shiftMatrix(delta) * other.cov_moments_;
     count_ += other.count_;
+    shed_ += other.shed_;
+    shed_cov_ += other.shed_cov_;
     return true;
   }
 
@@ -182,8 +203,13 @@ class PlaneAccumulator {
     MomentMatrix cov_moments = MomentMatrix::Zero();
     std::uint64_t count = 0;
     bool anchored = false;
+    Scalar shed = Scalar(0);  ///< Σᵢ (1 − wᵢ): the weight sum is count − shed
+    /// Σᵢ wᵢ(1 − wᵢ)·Σ_pᵢ (xx xy xz yy yz zz)
+    Eigen::Matrix<Scalar, 6, 1> shed_cov = Eigen::Matrix<Scalar, 6, 1>::Zero();
   };
-  RawState rawState() const { return RawState{anchor_, mean_, scatter_, cov_moments_, count_, anchored_}; }
+  RawState rawState() const {
+    return RawState{anchor_, mean_, scatter_, cov_moments_, count_, anchored_, shed_, shed_cov_};
+  }
   /// Rebuilds an accumulator from a RawState; empty when the state is not one add() could produce
   /// (non-finite values, an asymmetric or negative scatter diagonal, points without an anchor).
   static std::optional<PlaneAccumulator> fromRawState(const RawState& r) {
@@ -195,6 +221,11 @@ class PlaneAccumulator {
     if ((r.scatter - r.scatter.transpose()).cwiseAbs().maxCoeff() > tol || (r.scatter.diagonal().array() < -tol).any())
       return std::nullopt;
     if (r.count == 0 && (!r.mean.isZero(Scalar(0)) || !r.scatter.isZero(Scalar(0)))) return std::nullopt;
+    // Every weight is in (0, 1]: 0 ≤ Σ(1 − wᵢ) < count, and wᵢ(1 − wᵢ) ≥ 0.
+    if (!std::isfinite(r.shed) || !r.shed_cov.allFinite() || r.shed < Scalar(0) ||
+        (r.count == 0 ? r.shed != Scalar(0) : !(r.shed < countAsScalar(r.count))))
+      return std::nullopt;
+    if (r.shed_cov(0) < Scalar(0) || r.shed_cov(3) < Scalar(0) || r.shed_cov(5) < Scalar(0)) return std::nullopt;
     if (r.count > 0 && (r.anchor.cwiseAbs().maxCoeff() > detail::maxMagnitude<Scalar>() ||
                         r.mean.cwiseAbs().maxCoeff() > detail::maxMagnitude<Scalar>()))
       return std::nullopt;
@@ -205,6 +236,8 @@ class PlaneAccumulator {
     a.cov_moments_ = r.cov_moments;
     a.count_ = r.count;
     a.anchored_ = r.anchored;
+    a.shed_ = r.shed;
+    a.shed_cov_ = r.shed_cov;
     return a;
   }
 
@@ -212,19 +245,23 @@ class PlaneAccumulator {
     *this = PlaneAccumulator();
   }
 
+  /// Points added (each counted once whatever its weight).
   std::uint64_t size() const noexcept { return count_; }
+  /// Σᵢ wᵢ, the sum of the points' weights (size() when every weight is 1).
+  Scalar weight() const noexcept { return weight_sum(); }
   bool empty() const noexcept { return count_ == 0; }
   /// Anchor of the internal coordinates (world metres); meaningful once a point was added.
   const Vector3& anchor() const noexcept { return anchor_; }
-  /// Centroid of the points, world metres.
+  /// Centroid of the points (weighted, Σwᵢpᵢ/Σwᵢ), world metres.
   Vector3 mean() const { return anchor_ + mean_; }
-  /// Σ (pᵢ − mean)(pᵢ − mean)ᵀ, m².
+  /// Σ wᵢ(pᵢ − mean)(pᵢ − mean)ᵀ, m².
   const Matrix3& scatter() const noexcept { return scatter_; }
-  /// Point covariance scatter/N (m²), zero when empty.
+  /// Point covariance scatter/Σwᵢ (m²), zero when empty.
   Matrix3 pointCovariance() const {
-    return count_ ? Matrix3(scatter_ / countAsScalar(count_)) : Matrix3::Zero();
+    return count_ ? Matrix3(scatter_ / weight_sum()) : Matrix3::Zero();
   }
-  /// Σᵢ Σ_pᵢ, the sum of the added points' covariances (m²): row "1" of the eq. 8 moments.
+  /// Σᵢ wᵢ·Σ_pᵢ, the sum of the added points' covariances, each by its weight (m²; Σᵢ Σ_pᵢ when
+  /// every weight is 1): row "1" of the eq. 8 moments.
   Matrix3 sumOfPointCovariances() const {
     const auto c = cov_moments_.row(sym(3, 3));
     Matrix3 S;
@@ -242,7 +279,7 @@ class PlaneAccumulator {
   std::optional<PlaneFit<Scalar>> fit(const PlaneFitSettings<Scalar>& settings = {},
                                       std::optional<Axis> main_axis = std::nullopt) const {
     if (count_ < std::max<std::uint64_t>(3, settings.min_points)) return std::nullopt;
-    const Scalar n_pts = countAsScalar(count_);
+    const Scalar n_pts = weight_sum();  // N, or Σwᵢ for weighted points
     const Matrix3 C = scatter_ / n_pts;
     Eigen::SelfAdjointEigenSolver<Matrix3> es;
     es.computeDirect(C);
@@ -262,10 +299,15 @@ class PlaneAccumulator {
     const int iu = idx[0], iv = idx[1], iw = idx[2];
     const Scalar det_plain = scatter_(iu, iu) * scatter_(iv, iv) - scatter_(iu, iv) * scatter_(iu, iv);
     if (!(det_plain > ratio * scatter_(iu, iu) * scatter_(iv, iv))) return std::nullopt;
-    // Scatter used by the regression: plain, or minus the expected noise scatter (1 − 1/N)·Σᵢ Σ_pᵢ.
+    // Scatter used by the regression: plain, or minus the expected noise scatter (1 − 1/N)·Σᵢ Σ_pᵢ;
+    // with weights Σᵢ wᵢΣ_pᵢ − (1/W)·Σᵢ wᵢ²Σ_pᵢ (W = Σwᵢ) = (1 − 1/W)·Σᵢ wᵢΣ_pᵢ + (1/W)·Σᵢ wᵢ(1 − wᵢ)Σ_pᵢ.
     Matrix3 S = scatter_;
     if (settings.compensate_noise_bias) {
-      const Matrix3 Sc = scatter_ - (Scalar(1) - Scalar(1) / n_pts) * sumOfPointCovariances();
+      Matrix3 shed_cov;
+      shed_cov << shed_cov_(0), shed_cov_(1), shed_cov_(2), shed_cov_(1), shed_cov_(3), shed_cov_(4), shed_cov_(2),
+          shed_cov_(4), shed_cov_(5);
+      const Matrix3 Sc =
+          scatter_ - ((Scalar(1) - Scalar(1) / n_pts) * sumOfPointCovariances() + shed_cov / n_pts);
       const Scalar det_c = Sc(iu, iu) * Sc(iv, iv) - Sc(iu, iv) * Sc(iu, iv);
       if (Sc(iu, iu) > Scalar(0) && Sc(iv, iv) > Scalar(0) && det_c >= Scalar(0.25) * det_plain) {
         S = Sc;
@@ -344,6 +386,8 @@ class PlaneAccumulator {
  private:
   /// Through a signed integer: one instruction on x86-64, where unsigned 64-bit → float is several.
   static Scalar countAsScalar(std::uint64_t n) { return static_cast<Scalar>(static_cast<std::int64_t>(n)); }
+  /// W = Σwᵢ = count − Σ(1 − wᵢ): exactly the count when every weight is 1.
+  Scalar weight_sum() const noexcept { return countAsScalar(count_) - shed_; }
   /// Index of monomial p̃_i p̃_j (i, j in 0..3, 3 = the constant) in the 10-vector, and of
   /// covariance entry (j, k) in the 6-vector (the same table restricted to 0..2).
   static constexpr int sym(int i, int j) {
@@ -378,6 +422,8 @@ class PlaneAccumulator {
   MomentMatrix cov_moments_ = MomentMatrix::Zero();
   std::uint64_t count_ = 0;
   bool anchored_ = false;
+  Scalar shed_ = Scalar(0);                                              // Σᵢ (1 − wᵢ)
+  Eigen::Matrix<Scalar, 6, 1> shed_cov_ = Eigen::Matrix<Scalar, 6, 1>::Zero();  // Σᵢ wᵢ(1 − wᵢ)·Σ_pᵢ
 };
 
 /// ∂(a, b, δ)/∂pᵢ for one point pᵢ (world, xyz columns) of the least-squares fit `fit`
