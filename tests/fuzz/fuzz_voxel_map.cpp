@@ -74,6 +74,7 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
   // give, so that trees are split and fathers hand over their record between the operations.
   st.change_hits = size > 1 ? data[size - 1] % 4 : 0;
   st.assign_by_projection = size > 1 && (data[size - 1] & 4) != 0;
+  st.face_margin_shares = size > 1 && (data[size - 1] & 8) != 0;
   vmpp::VoxelMapd map(st);
   const vmpp::PointNoiseModeld noise;
   int ops = 0;

@@ -410,12 +410,14 @@ TEST_CASE("tilted floors: keying by projection and the face margin lower the fat
   // largest father's (a, b, δ) against the true plane, mean over 10 floors per case (χ²₃ mean 3).
   // Measured (GCC 12), keyed by the points without / with the margin, then by projection without /
   // with it (the defaults): level 3.38 / 3.38 / 3.39 / 3.39, 5° 4.07 / 5.25 / 4.80 / 4.76, 10°
-  // 10.1 / 5.42 / 8.50 / 5.88, 17° 13.2 / 6.09 / 7.24 / 6.05. A tilted plane crosses voxel faces
+  // 10.1 / 5.42 / 8.50 / 5.88, 17° 13.2 / 6.09 / 7.24 / 6.05, and 17° with face_margin_shares
+  // 4.23 (30 floors of another seed, a scratch run: 3.42, against 6.17). A tilted plane crosses voxel faces
   // it is not parallel to; keyed by their noisy coordinates, the points there are split by their
   // noise. The projection halves that excess at 17°, the margin (whose copies reach both sides)
   // repairs about as much, and the two together no more than the margin alone: the fathers stay
-  // optimistic (known limit, README; see also the patch tests below, whose fathers are smaller).
-  const auto meanNees = [](double tilt_rad, double margin, bool by_projection) {
+  // optimistic where the margin's copies are counted twice (known limit, README), unless
+  // face_margin_shares splits them.
+  const auto meanNees = [](double tilt_rad, double margin, bool by_projection, bool shares = false) {
     double sum = 0;
     for (int seed = 1; seed <= 10; ++seed) {
       auto rng = vmpp_test::makeRng(900 + std::uint64_t(seed));
@@ -425,6 +427,7 @@ TEST_CASE("tilted floors: keying by projection and the face margin lower the fat
       vmpp::VoxelMapSettings<double> s;
       s.face_margin_sigma = margin;
       s.assign_by_projection = by_projection;
+      s.face_margin_shares = shares;
       VoxelMapd map(s);
       std::vector<Eigen::Vector3d> pts;
       std::vector<Eigen::Matrix3d> covs;
@@ -461,6 +464,12 @@ TEST_CASE("tilted floors: keying by projection and the face margin lower the fat
   CHECK(projected < 0.75 * bare);
   CHECK(margin < 0.75 * bare);
   CHECK(both < 0.75 * bare);
+  // With face_margin_shares each shared point counts once in the father: within the χ²₃ band of a
+  // mean of 10.
+  const double shared = meanNees(t17, 3.0, true, true);
+  const auto band10 = vmpp_test::chi2MeanBand95(3, 10);
+  WARN("17° floors with face_margin_shares: father NEES " << shared << " (band " << band10.lo << "–" << band10.hi << ")");
+  CHECK(band10.contains(shared));
 }
 
 TEST_CASE("the face margin never creates a voxel and skips faces across the surface", "[voxel_map][face_margin]") {
@@ -744,7 +753,7 @@ namespace {
 /// fathers of up to ~20 kids).
 template <typename Scalar>
 double tiltedPatchNees(double tilt_rad, bool by_projection, Scalar margin_sigma, int trials, std::uint64_t seed,
-                       std::size_t* routed = nullptr) {
+                       std::size_t* routed = nullptr, bool shares = false) {
   using V3 = Eigen::Matrix<Scalar, 3, 1>;
   using M3 = Eigen::Matrix<Scalar, 3, 3>;
   auto rng = vmpp_test::makeRng(seed);
@@ -755,6 +764,7 @@ double tiltedPatchNees(double tilt_rad, bool by_projection, Scalar margin_sigma,
     vmpp::VoxelMapSettings<Scalar> s;
     s.assign_by_projection = by_projection;
     s.face_margin_sigma = margin_sigma;
+    s.face_margin_shares = shares;
     vmpp::VoxelMap<Scalar> map(s);
     std::vector<V3> pts;
     for (int i = 0; i < 4000; ++i)
@@ -782,9 +792,10 @@ TEMPLATE_TEST_CASE("assign_by_projection: fathers of surfaces that cross voxel f
   // each kid is biased, and the father fused from them keeps the bias at a fraction of the
   // variance. Keyed by their most likely point on the local plane, they are not.
   // Measured (GCC 12, float and double), keyed by the points / by projection: 45° 1.48 / 1.07;
-  // 17° without the face margin 3.72 / 1.85. At 17° with the margin (3σ, the default), which
-  // copies the points of the crossings to both sides, where fathers count them twice, 3.62 /
-  // 3.70: the projection does not help there, and that case is not asserted.
+  // 17° without the face margin 3.72 / 1.85, with it (3σ, the default) 3.62 / 3.70: its whole
+  // copies, counted by both kids of a father and chosen by the points' noise, dominate there; with
+  // face_margin_shares (each shared point split between the voxels, its distance to a face that
+  // of its projection) 0.99 / 0.91.
   const int trials = 300;
   const auto band = vmpp_test::chi2MeanBand95(1, trials);
   const double deg = 3.14159265358979323846 / 180.0;
@@ -796,13 +807,79 @@ TEMPLATE_TEST_CASE("assign_by_projection: fathers of surfaces that cross voxel f
   const double off17 = tiltedPatchNees<TestType>(17 * deg, false, TestType(0), trials, 1402);
   const double on17m = tiltedPatchNees<TestType>(17 * deg, true, TestType(3), trials, 1403);
   const double off17m = tiltedPatchNees<TestType>(17 * deg, false, TestType(3), trials, 1403);
+  const double on17s = tiltedPatchNees<TestType>(17 * deg, true, TestType(3), trials, 1403, nullptr, true);
+  const double off17s = tiltedPatchNees<TestType>(17 * deg, false, TestType(3), trials, 1403, nullptr, true);
   WARN("tilted patch, mean NEES of the matched plane's distance (1 expected, band "
        << band.lo << "–" << band.hi << "), keyed by the points / by projection: 45° " << off45 << " / " << on45
        << ", 17° without the face margin " << off17 << " / " << on17 << ", 17° with it " << off17m << " / " << on17m
-       << "; " << routed << " points routed at 45°");
+       << ", with its shares " << off17s << " / " << on17s << "; " << routed << " points routed at 45°");
   CHECK(routed > 0);
   CHECK(off45 > band.hi);
   CHECK(band.contains(on45));
   CHECK(off17 > 2.0);
   CHECK(on17 < 0.6 * off17);
+  CHECK(band.contains(off17s));
+  CHECK(band.contains(on17s));
+}
+
+namespace {
+/// Mean NEES (1 dof) of the signed distance, at one random point of the patch per trial, of the
+/// plane the map matches there: a level 2 m x 2 m patch at height z0 over the voxel face z = 0,
+/// 4000 points with 2 cm isotropic noise in one insert, the default settings (merging, face margin,
+/// keying by projection). Also the mean signed distance of the true surface from the matched plane.
+template <typename Scalar>
+std::pair<double, double> levelPatchNees(double z0, bool shares, int trials, std::uint64_t seed) {
+  using V3 = Eigen::Matrix<Scalar, 3, 1>;
+  using M3 = Eigen::Matrix<Scalar, 3, 3>;
+  auto rng = vmpp_test::makeRng(seed);
+  double sum = 0, bias = 0;
+  int used = 0;
+  for (int t = 0; t < trials; ++t) {
+    vmpp::VoxelMapSettings<Scalar> s;
+    s.face_margin_shares = shares;
+    vmpp::VoxelMap<Scalar> map(s);
+    std::vector<V3> pts;
+    for (int i = 0; i < 4000; ++i)
+      pts.push_back((Eigen::Vector3d(vmpp_test::uniform(rng, 1, 3), vmpp_test::uniform(rng, -1, 1), z0) +
+                     0.02 * vmpp_test::gaussVec(rng))
+                        .template cast<Scalar>());
+    map.insert(pts, std::vector<M3>(pts.size(), M3::Identity() * Scalar(4e-4)));
+    const Eigen::Vector3d q(vmpp_test::uniform(rng, 1.05, 2.95), vmpp_test::uniform(rng, -0.95, 0.95), z0);
+    const auto m = map.lookup(V3(q.cast<Scalar>()));
+    if (!m || !m->plane) continue;
+    const double h = double(m->plane->signedDistance(q.cast<Scalar>()));
+    sum += h * h / double(m->plane->signedDistanceVariance(q.cast<Scalar>()));
+    bias += m->plane->normal().z() > 0 ? h : -h;
+    ++used;
+  }
+  REQUIRE(used >= trials * 9 / 10);
+  return {sum / used, bias / used};
+}
+}  // namespace
+
+TEMPLATE_TEST_CASE("face margin: a merged surface near a voxel face keeps its variance", "[voxel_map][face_margin][montecarlo]",
+                   float, double) {
+  // A level surface 0–3σ above a face. The default's whole copies are counted by both kids of a
+  // father, and which points are copied depends on their noise: measured (GCC 12, float and
+  // double) NEES 2.05 / 2.14 / 18.2 / 4.19, mean offset −0.10 / 0.58 / 3.19 / 0.88 mm, not
+  // asserted (README, "Face margin"). With face_margin_shares each shared point is split between
+  // the voxels with weights summing to 1, and its distance to a face is that of its projection
+  // onto its voxel's plane, so that every point of a surface near a face is shared: 1.07 / 0.93 /
+  // 0.97 / 1.12, within 0.3 mm.
+  const int trials = 300;
+  const auto band = vmpp_test::chi2MeanBand95(1, trials);
+  for (const bool shares : {false, true}) {
+    std::uint64_t seed = 1501;
+    for (const double k : {0.0, 1.0, 2.0, 3.0}) {
+      const auto [nees, bias] = levelPatchNees<TestType>(0.02 * k, shares, trials, seed++);
+      INFO("surface " << k << "σ above the face, shares " << shares << ": mean NEES " << nees << " (band " << band.lo
+                      << "–" << band.hi << "), mean offset " << bias * 1e3 << " mm");
+      if (shares) {
+        CHECK(std::abs(bias) < 0.001);  // 0.05σ
+        CHECK(band.contains(nees));
+      }
+      WARN("level patch " << k << "σ above a face, " << (shares ? "shares" : "whole copies") << ": NEES " << nees
+                          << " (band " << band.lo << "–" << band.hi << "), mean offset " << bias * 1e3 << " mm");
+    }
+  }
 }

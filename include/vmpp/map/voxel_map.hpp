@@ -120,14 +120,32 @@ struct VoxelMapSettings {
   /// each plane is biased towards its own voxel's inside by up to σ·√(2/π) ≈ 0.8σ (1.6 cm at 2 cm
   /// noise; measured on simulated walls that lie on voxel faces). With 3σ each voxel sees that
   /// surface's noise whole. The margin never creates a voxel and its points take no part in change
-  /// detection. A shared point can reach two kids of one father, so an exact-fusion father counts it
-  /// twice, and which points are shared depends on their noise: for a surface near a face, merged
-  /// into one father from both sides, the copies pull the father towards the face. Measured on a
-  /// 2 m x 2 m level patch of 4000 points at 2 cm, merged: the mean NEES of the father's distance at
-  /// points of the patch is 1.8, 2.2 and 18 with the surface 0, 1 and 2σ above the face (1 is the
-  /// mean; without the margin 190, 28 and 1.8), and 3.6 for a patch crossing a face at 17° (3.7
-  /// without). Counting each copy only where its original is in another father is open work.
+  /// detection. A shared point can reach two kids of one father, so an exact-fusion father counts
+  /// it twice, and which points are shared depends on their noise: for a surface near a face,
+  /// merged into one father from both sides, the copies pull the father towards the face.
+  /// Measured on a 2 m x 2 m level patch of 4000 points at 2 cm, merged (mean NEES of the matched
+  /// plane's distance at points of the patch, 1 is the mean, 300 trials; `ctest -R "near a voxel
+  /// face"`): 2.05, 2.14, 18.2 and 4.19 with the surface 0, 1, 2 and 3σ above the face (without
+  /// the margin 190, 28 and 1.8 at 0–2σ), and 3.6 for a patch crossing a face at 17° (3.7
+  /// without). face_margin_shares brings these into the χ² band, at a cost on some scenes.
   Scalar face_margin_sigma = Scalar(3);
+  /// Face margin with shares (with merging; off by default). Two changes to the margin: a point it
+  /// shares goes to its voxel and the receivers with equal weights summing to 1
+  /// (PlaneAccumulator::add), so that a father holding several of them counts it once, where whole
+  /// copies count it in every voxel; and the distance to a face is that of the point's projection
+  /// onto the plane its voxel keys by (as assign_by_projection; the father's for a converged
+  /// voxel, the routing fit while collecting), so that every point of a surface near a face is
+  /// shared, not those whose noise took them near it. The level patch 0 / 1 / 2 / 3σ above a face
+  /// (see face_margin_sigma): mean NEES 1.07 / 0.93 / 0.97 / 1.12 (band 0.84–1.16), against 2.05 /
+  /// 2.14 / 18.2 / 4.19; the patch crossing faces at 17°, 0.91 against 3.70; the largest father
+  /// of a 10 m floor tilted 17° (χ²₃, 3 expected), 4.23 against 6.05 over 10 floors (3.42 against
+  /// 6.17 over 30, scratch). Its cost: a voxel whose shared points are only part of its points (the
+  /// first ones, taken before it had a neighbour or a plane to share by, or beyond the margin)
+  /// weights them less than the rest and is pulled towards its inside, so that two voxels of a
+  /// surface on a face can stay apart: on vmpp_lo's spinning street, whose façades lie on voxel
+  /// faces, 16 % more fathers and 3× the ATE (0.012–0.019 → 0.037–0.051 m over three seeds;
+  /// README).
+  bool face_margin_shares = false;
   /// Key points by their projection onto the local plane. A point's voxel is decided by its noisy
   /// coordinates, and near a face that a surface crosses at an angle the noise along the face
   /// normal is largely noise along the surface normal: each voxel keeps the points whose noise
@@ -142,7 +160,8 @@ struct VoxelMapSettings {
   /// Measured on a 2 m x 2 m patch of 4000 points at 2 cm, merged (mean NEES of the matched plane's
   /// distance at points of the patch, 1 is the mean): crossing faces at 45°, 1.48 → 1.07; at 17°
   /// without the face margin 3.72 → 1.85, but with it (the default) 3.62 → 3.70, because the
-  /// margin's copies, which fathers count twice, dominate there (see face_margin_sigma). On
+  /// margin's copies, which fathers count twice, dominate there (with face_margin_shares 0.99 →
+  /// 0.91; see face_margin_sigma). On
   /// vmpp_lo's runs (README) it leaves balm_dev and the spinning scenes as they were (the street
   /// 7 % better) and helps the rosette ones most: the corridor's mean ATE over 8 seeds 0.96 → 0.51 m.
   /// Its price: a sliver voxel (a plane clipping a voxel edge) whose points no longer fit its
@@ -557,6 +576,7 @@ class VoxelMap {
     w.put(st.change_gate_sigma);
     w.put(st.face_margin_sigma);
     w.put(static_cast<std::uint8_t>(st.assign_by_projection));
+    w.put(static_cast<std::uint8_t>(st.face_margin_shares));
     w.put(stamp_);
     w.put(static_cast<std::uint64_t>(voxels_.size()));
     for (std::uint32_t v = 0; v < voxels_.size(); ++v) {
@@ -644,6 +664,7 @@ class VoxelMap {
     st.change_gate_sigma = r.get<Scalar>();
     st.face_margin_sigma = r.get<Scalar>();
     st.assign_by_projection = r.get<std::uint8_t>() != 0;
+    st.face_margin_shares = r.get<std::uint8_t>() != 0;
     VoxelMap map = [&] {
       try {
         return VoxelMap(st);
@@ -759,7 +780,7 @@ class VoxelMap {
   static_assert(sizeof(void*) != 8 || sizeof(Voxel) == 32, "a voxel record is half a cache line");
 
   static constexpr char kMagic[8] = {'V', 'M', 'P', 'P', 'M', 'A', 'P', '\0'};
-  static constexpr std::uint32_t kFileVersion = 3;  // 2: face_margin_sigma; 3: assign_by_projection
+  static constexpr std::uint32_t kFileVersion = 4;  // 2: face_margin_sigma; 3: assign_by_projection; 4: face_margin_shares, point weights
   static constexpr std::uint32_t kByteOrderMark = 0x01020304u;
 
   template <typename M>
@@ -780,6 +801,8 @@ class VoxelMap {
     putMatrix(w, raw.cov_moments);
     w.put(raw.count);
     w.put(static_cast<std::uint8_t>(raw.anchored));
+    w.put(raw.shed);
+    putMatrix(w, raw.shed_cov);
   }
   static std::optional<PlaneAccumulator<Scalar>> getAccumulator(detail::ByteReader& r) {
     typename PlaneAccumulator<Scalar>::RawState raw;
@@ -789,6 +812,8 @@ class VoxelMap {
     raw.cov_moments = getMatrix<typename PlaneAccumulator<Scalar>::MomentMatrix>(r);
     raw.count = r.get<std::uint64_t>();
     raw.anchored = r.get<std::uint8_t>() != 0;
+    raw.shed = r.get<Scalar>();
+    raw.shed_cov = getMatrix<Eigen::Matrix<Scalar, 6, 1>>(r);
     return PlaneAccumulator<Scalar>::fromRawState(raw);
   }
 
@@ -907,6 +932,21 @@ class VoxelMap {
   /// of points on a line, is not) and the key differs (returns true); otherwise leaves key and v
   /// alone.
   bool routeByProjection(const Vector3& p, const Matrix3& cov, VoxelKey& key, std::uint32_t& v) const {
+    Vector3 q;
+    if (!projectOntoVoxelPlane(v, p, cov, q)) return false;
+    const auto routed = voxelKeyOf<Scalar>(q, settings_.voxel_size_m);
+    if (!routed || *routed == key) return false;
+    key = *routed;
+    v = table_.find(key);
+    return true;
+  }
+
+  /// p's most likely point on the plane voxel v keys by (assign_by_projection: its father's when
+  /// converged, its routing fit while collecting), p − Σ_p n̂ (h / n̂ᵀΣ_p n̂), into q. False (q
+  /// untouched) without such a plane, when p is not within 3σ of it (not of this surface) or within
+  /// rounding of it (a point on the plane, e.g. a noise-free one on a voxel face, keeps its own
+  /// place), or where the plane is known worse than the point (a fit that leaves a direction open).
+  bool projectOntoVoxelPlane(std::uint32_t v, const Vector3& p, const Matrix3& cov, Vector3& q) const {
     const Voxel& vx = voxels_[v];
     const Plane<Scalar>* plane = nullptr;
     if (vx.state == State::kConverged && vx.match) plane = &vx.match->plane;
@@ -919,13 +959,8 @@ class VoxelMap {
     const Vector3 cn = cov.template selfadjointView<Eigen::Upper>() * n;
     const Scalar var = n.dot(cn);
     if (!(var_plane <= var)) return false;
-    // Within 3σ of the plane (further off, p is not of this surface), and not within rounding of
-    // it: a point on the plane, e.g. a noise-free one on a voxel face, keeps its own key.
     if (!(var > Scalar(0)) || !(h * h < Scalar(9) * var) || !(h * h > Scalar(1e-6) * var)) return false;
-    const auto routed = voxelKeyOf<Scalar>(Vector3(p - cn * (h / var)), settings_.voxel_size_m);
-    if (!routed || *routed == key) return false;
-    key = *routed;
-    v = table_.find(key);
+    q = p - cn * (h / var);
     return true;
   }
 
@@ -944,20 +979,29 @@ class VoxelMap {
     stale_.clear();
   }
 
-  /// The face margin (VoxelMapSettings::face_margin_sigma): adds p, which landed in voxel v, to each
-  /// existing, collecting face neighbour it lies within the margin of, when the surface there is
-  /// parallel to that face: the neighbour's plane, or v's own while the neighbour has none, has its
-  /// normal within 30° of the face normal. Across other faces the margin would only mix in the
-  /// neighbouring surface of an edge or a step.
-  void shareAcrossFaces(std::uint32_t v, const VoxelKey& key, const Vector3& p, const Matrix3& cov, InsertResult& res) {
+  /// The face margin (VoxelMapSettings::face_margin_sigma): the existing, collecting face
+  /// neighbours of key (p's voxel v, or VoxelHashTable::kEmpty before it exists) that p lies within
+  /// the margin of, where the surface is parallel to that face: the neighbour's plane, or v's own
+  /// while the neighbour has none, has its normal within 30° of the face normal. Across other faces
+  /// the margin would only mix in the neighbouring surface of an edge or a step. Writes their ids to
+  /// `out` and returns how many (at most one per axis).
+  std::size_t marginReceivers(std::uint32_t v, const VoxelKey& key, const Vector3& p, const Matrix3& cov,
+                              InsertResult& res, std::uint32_t (&out)[3]) {
+    std::size_t count = 0;
     const Scalar vs = settings_.voxel_size_m;
+    // With face_margin_shares, which faces p is near is judged by its projection onto the plane
+    // its voxel keys by, where there is one: the projection's distance to a face parallel to the
+    // surface is the surface's, whatever p's noise along the normal. Judged by p itself, a surface
+    // 1–2σ from a face shares only the points whose noise pushed them towards it.
+    Vector3 d = p;
+    if (settings_.face_margin_shares && v != VoxelHashTable::kEmpty) projectOntoVoxelPlane(v, p, cov, d);
     const Scalar k2 = settings_.face_margin_sigma * settings_.face_margin_sigma, cap2 = Scalar(0.25) * vs * vs;
     const std::int32_t k[3] = {key.x, key.y, key.z};
     const Scalar min_cos = Scalar(0.8660254037844386);  // cos 30°
     for (int a = 0; a < 3; ++a) {
       // Within min(margin, half a voxel) of the lower or the upper face, compared squared.
       const Scalar margin2 = std::min(k2 * std::max(cov(a, a), Scalar(0)), cap2);
-      const Scalar lo = p(a) - static_cast<Scalar>(k[a]) * vs, hi = vs - lo;  // distances to the faces
+      const Scalar lo = d(a) - static_cast<Scalar>(k[a]) * vs, hi = vs - lo;  // distances to the faces
       std::int32_t step = 0;
       if (lo < hi && lo * lo < margin2 && k[a] > -kMaxVoxelKeyComponent) step = -1;
       else if (!(lo < hi) && hi * hi < margin2 && k[a] < kMaxVoxelKeyComponent) step = 1;
@@ -965,11 +1009,33 @@ class VoxelMap {
       const std::uint32_t nv = table_.find(key.offset(a == 0 ? step : 0, a == 1 ? step : 0, a == 2 ? step : 0));
       if (nv == VoxelHashTable::kEmpty || voxels_[nv].state != State::kCollecting) continue;
       freshPlane(nv, res);  // the planes read here are those a refit per point would give
-      Payload& pl = *payloads_[nv];
-      if (!pl.has_plane) freshPlane(v, res);
-      const Plane<Scalar>* ref = pl.has_plane ? &pl.plane : ownPlane(v);
+      const Payload& pl = *payloads_[nv];
+      const Plane<Scalar>* ref = &pl.plane;
+      if (!pl.has_plane) {
+        if (v == VoxelHashTable::kEmpty) continue;
+        freshPlane(v, res);
+        ref = ownPlane(v);
+      }
       if (!ref || !(std::abs(ref->normal()(a)) >= min_cos)) continue;
-      if (!pl.acc.add(p, cov)) continue;
+      out[count++] = nv;
+    }
+    return count;
+  }
+
+  /// Weight of each of `takers` voxels that take one point (face margin): 1/takers with
+  /// face_margin_shares and merging, so that the point counts once in a father of several of them;
+  /// otherwise 1 (whole copies).
+  Scalar shareWeight(std::size_t takers) const noexcept {
+    return settings_.face_margin_shares && settings_.merging && takers > 1 ? Scalar(1) / static_cast<Scalar>(takers)
+                                                                            : Scalar(1);  // whole copies
+  }
+
+  /// Adds p with weight w to each margin receiver (marginReceivers) that still collects.
+  void shareWith(const std::uint32_t (&receivers)[3], std::size_t count, const Vector3& p, const Matrix3& cov,
+                 Scalar w, InsertResult& res) {
+    for (std::size_t i = 0; i < count; ++i) {
+      const std::uint32_t nv = receivers[i];
+      if (voxels_[nv].state != State::kCollecting || !payloads_[nv] || !payloads_[nv]->acc.add(p, cov, w)) continue;
       ++res.margin_shared;
       addedPoint(nv, res);
     }
@@ -1142,11 +1208,12 @@ class VoxelMap {
   /// scatter, σ̄² = n̂ᵀ(Σᵢ Σ_pᵢ)n̂/N the mean noise variance along n̂ and σ_f² the plane's own
   /// variance at the centroid: T = h̄²/(σ̄²/N + σ_f²) + n̂ᵀSn̂/σ̄² ~ χ²_N when they lie on it.
   Coplanarity pointsFit(const PlaneAccumulator<Scalar>& acc, const Plane<Scalar>& plane) const {
-    const Scalar n_pts = static_cast<Scalar>(static_cast<std::int64_t>(acc.size()));
+    const Scalar n_pts = acc.weight();  // N, or Σwᵢ with face-margin shares
     const Vector3 m = acc.mean();
     const Scalar h = plane.signedDistance(m);
     if (!(std::abs(h) <= settings_.max_offset_m)) return Coplanarity::kOffset;
     const Vector3 n = plane.normal();
+    // With face-margin shares σ̄²/W bounds var(h̄) = n̂ᵀ(Σᵢ wᵢ²Σ_pᵢ)n̂/W² from above (PlaneAccumulator::add).
     const Scalar noise = n.dot(acc.sumOfPointCovariances() * n) / n_pts;
     if (!(noise > Scalar(0))) return Coplanarity::kResidual;
     const Scalar t = h * h / (noise / n_pts + plane.signedDistanceVariance(m)) + n.dot(acc.scatter() * n) / noise;
@@ -1269,19 +1336,28 @@ void VoxelMap<Scalar>::insertOne(const Vector3& p, const Matrix3& cov, InsertRes
   std::uint32_t v = table_.find(*key);
   if (settings_.assign_by_projection && v != VoxelHashTable::kEmpty && routeByProjection(p, cov, *key, v))
     ++res.routed;
+  const bool margin = settings_.face_margin_sigma > Scalar(0);
+  const bool shares = margin && settings_.face_margin_shares && settings_.merging;
+  std::uint32_t receivers[3];
+  std::size_t shared = 0;
+  Scalar w = Scalar(1);
   if (v == VoxelHashTable::kEmpty) {
     if (settings_.max_voxels > 0 && voxels_.size() >= settings_.max_voxels) {
       const auto batch = static_cast<std::size_t>(std::ceil(settings_.eviction_fraction * double(settings_.max_voxels)));
       const EvictionResult ev = evictLeastRecentlyHit(batch);
       res.evicted_voxels += ev.evicted_voxels;
     }
+    // With face_margin_shares the point is split evenly between its voxel and the margin's
+    // receivers (weights summing to 1), which are therefore found first.
+    shared = shares ? marginReceivers(VoxelHashTable::kEmpty, *key, p, cov, res, receivers) : 0;
+    w = shareWeight(shared + 1);
     v = static_cast<std::uint32_t>(voxels_.size());
     Voxel vx;
     vx.key = *key;
     vx.last_hit = stamp_;
     auto payload = std::make_unique<Payload>(key->template centre<Scalar>(settings_.voxel_size_m));
     // Validate before creating the voxel so that a rejected point leaves no empty voxel behind.
-    if (!payload->acc.add(p, cov)) {
+    if (!payload->acc.add(p, cov, w)) {
       ++res.rejected_invalid;
       return;
     }
@@ -1296,17 +1372,23 @@ void VoxelMap<Scalar>::insertOne(const Vector3& p, const Matrix3& cov, InsertRes
     if (vx.state != State::kCollecting) {
       ++res.accepted;  // a frozen voxel ignores further points (paper §III-C-2)
       if (settings_.change_hits > 0 && vx.state == State::kConverged && observeChange(v, p, cov)) ++res.reopened;
-      if (settings_.face_margin_sigma > Scalar(0)) shareAcrossFaces(v, *key, p, cov, res);
+      // The receivers share the whole point: the frozen voxel takes none of it.
+      shared = margin ? marginReceivers(v, *key, p, cov, res, receivers) : 0;
+      if (shared > 0) shareWith(receivers, shared, p, cov, shareWeight(shared), res);
       return;
     }
-    if (!payloads_[v]->acc.add(p, cov)) {
+    shared = shares ? marginReceivers(v, *key, p, cov, res, receivers) : 0;
+    w = shareWeight(shared + 1);
+    if (!payloads_[v]->acc.add(p, cov, w)) {
       ++res.rejected_invalid;
       return;
     }
   }
   ++res.accepted;
   addedPoint(v, res);
-  if (settings_.face_margin_sigma > Scalar(0)) shareAcrossFaces(v, *key, p, cov, res);
+  // Whole copies: the receivers as the voxel is after taking the point.
+  if (margin && !shares) shared = marginReceivers(v, *key, p, cov, res, receivers);
+  if (shared > 0) shareWith(receivers, shared, p, cov, w, res);
 }
 
 using VoxelMapf = VoxelMap<float>;
