@@ -872,14 +872,12 @@ TEMPLATE_TEST_CASE("face margin: a merged surface near a voxel face keeps its va
     std::uint64_t seed = 1501;
     for (const double k : {0.0, 1.0, 2.0, 3.0}) {
       const auto [nees, bias] = levelPatchNees<TestType>(0.02 * k, shares, trials, seed++);
-      INFO("surface " << k << "σ above the face, shares " << shares << ": mean NEES " << nees << " (band " << band.lo
-                      << "–" << band.hi << "), mean offset " << bias * 1e3 << " mm");
+      WARN("level patch " << k << "σ above a face, " << (shares ? "shares" : "whole copies") << ": NEES " << nees
+                          << " (band " << band.lo << "–" << band.hi << "), mean offset " << bias * 1e3 << " mm");
       if (shares) {
         CHECK(std::abs(bias) < 0.001);  // 0.05σ
         CHECK(band.contains(nees));
       }
-      WARN("level patch " << k << "σ above a face, " << (shares ? "shares" : "whole copies") << ": NEES " << nees
-                          << " (band " << band.lo << "–" << band.hi << "), mean offset " << bias * 1e3 << " mm");
     }
   }
 }

@@ -122,9 +122,9 @@ class PlaneAccumulator {
   /// Returns false, leaving the accumulator unchanged, when the point
   /// or covariance is not finite, the covariance has a negative variance or a correlation beyond
   /// ±1, a magnitude is beyond detail::maxMagnitude relative to the anchor, or w is outside (0, 1].
-  bool add(const Vector3& p_world, const Matrix3& cov_world, Scalar weight = Scalar(1)) {
+  bool add(const Vector3& p_world, const Matrix3& cov_world, Scalar w = Scalar(1)) {
     if (!p_world.allFinite() || !cov_world.allFinite()) return false;
-    if (!(weight > Scalar(0) && weight <= Scalar(1))) return false;
+    if (!(w > Scalar(0) && w <= Scalar(1))) return false;
     // Relative to the anchor; the first point of an unanchored accumulator becomes the anchor.
     Vector3 r = Vector3::Zero();
     if (anchored_) r = p_world - anchor_;
@@ -146,21 +146,21 @@ class PlaneAccumulator {
     Eigen::Matrix<Scalar, 6, 1> s;
     s << c00, c01, c02, c11, c12, c22;
     const Vector3 d = r - mean_;
-    if (weight == Scalar(1)) {
+    if (w == Scalar(1)) {
       // Welford update of mean and scatter (relative to the anchor); W − 1 → W.
-      const Scalar n = weight_sum();
+      const Scalar n = weight();
       mean_ += d / n;
       scatter_.noalias() += ((n - Scalar(1)) / n) * (d * d.transpose());
     } else {
       // West's weighted update: W → W + w, mean += (w/W′)·d, scatter += (w·W/W′)·d·dᵀ.
-      const Scalar w_before = weight_sum() - Scalar(1);
-      shed_ += Scalar(1) - weight;
-      const Scalar n = w_before + weight;
-      mean_ += d * (weight / n);
-      scatter_.noalias() += (weight * w_before / n) * (d * d.transpose());
+      const Scalar w_before = weight() - Scalar(1);
+      shed_ += Scalar(1) - w;
+      const Scalar n = w_before + w;
+      mean_ += d * (w / n);
+      scatter_.noalias() += (w * w_before / n) * (d * d.transpose());
       // Σᵢ wᵢ(1 − wᵢ)·Σ_pᵢ: the moments' Σᵢ wᵢ·Σ_pᵢ less this is Σᵢ wᵢ²·Σ_pᵢ (noise compensation).
-      shed_cov_ += (weight * (Scalar(1) - weight)) * s;
-      s *= weight;
+      shed_cov_ += (w * (Scalar(1) - w)) * s;
+      s *= w;
     }
     // Eq. 8 moments: C += m(p̃)·(w·s(Σ))ᵀ, one column at a time (GCC -O3 vectorises the
     // outer-product expression poorly for float: 25 ns against 18 ns per add, measured).
@@ -182,8 +182,8 @@ class PlaneAccumulator {
     }
     const Vector3 delta = other.anchor_ - anchor_;  // other-relative → this-relative: r + delta
     if (!(delta.cwiseAbs().maxCoeff() <= detail::maxMagnitude<Scalar>())) return false;
-    const Scalar na = weight_sum();
-    const Scalar nb = other.weight_sum();
+    const Scalar na = weight();
+    const Scalar nb = other.weight();
     const Scalar nt = na + nb;
     const Vector3 dmu = (other.mean_ + delta) - mean_;
     mean_ += dmu * (nb / nt);
@@ -247,8 +247,9 @@ class PlaneAccumulator {
 
   /// Points added (each counted once whatever its weight).
   std::uint64_t size() const noexcept { return count_; }
-  /// Σᵢ wᵢ, the sum of the points' weights (size() when every weight is 1).
-  Scalar weight() const noexcept { return weight_sum(); }
+  /// Σᵢ wᵢ = count − Σᵢ(1 − wᵢ), the sum of the points' weights (exactly size() when every weight
+  /// is 1).
+  Scalar weight() const noexcept { return countAsScalar(count_) - shed_; }
   bool empty() const noexcept { return count_ == 0; }
   /// Anchor of the internal coordinates (world metres); meaningful once a point was added.
   const Vector3& anchor() const noexcept { return anchor_; }
@@ -258,16 +259,11 @@ class PlaneAccumulator {
   const Matrix3& scatter() const noexcept { return scatter_; }
   /// Point covariance scatter/Σwᵢ (m²), zero when empty.
   Matrix3 pointCovariance() const {
-    return count_ ? Matrix3(scatter_ / weight_sum()) : Matrix3::Zero();
+    return count_ ? Matrix3(scatter_ / weight()) : Matrix3::Zero();
   }
   /// Σᵢ wᵢ·Σ_pᵢ, the sum of the added points' covariances, each by its weight (m²; Σᵢ Σ_pᵢ when
   /// every weight is 1): row "1" of the eq. 8 moments.
-  Matrix3 sumOfPointCovariances() const {
-    const auto c = cov_moments_.row(sym(3, 3));
-    Matrix3 S;
-    S << c(0), c(1), c(2), c(1), c(3), c(4), c(2), c(4), c(5);
-    return S;
-  }
+  Matrix3 sumOfPointCovariances() const { return symmetric(cov_moments_.row(sym(3, 3)).transpose()); }
   /// The raw eq. 8 moments (rows: xx xy xz yy yz zz x y z 1 of p̃ relative to anchor(); columns:
   /// Σxx Σxy Σxz Σyy Σyz Σzz). Exposed for serialisation and tests.
   const MomentMatrix& covarianceMoments() const noexcept { return cov_moments_; }
@@ -279,7 +275,7 @@ class PlaneAccumulator {
   std::optional<PlaneFit<Scalar>> fit(const PlaneFitSettings<Scalar>& settings = {},
                                       std::optional<Axis> main_axis = std::nullopt) const {
     if (count_ < std::max<std::uint64_t>(3, settings.min_points)) return std::nullopt;
-    const Scalar n_pts = weight_sum();  // N, or Σwᵢ for weighted points
+    const Scalar n_pts = weight();  // N, or Σwᵢ for weighted points
     const Matrix3 C = scatter_ / n_pts;
     Eigen::SelfAdjointEigenSolver<Matrix3> es;
     es.computeDirect(C);
@@ -303,11 +299,8 @@ class PlaneAccumulator {
     // with weights Σᵢ wᵢΣ_pᵢ − (1/W)·Σᵢ wᵢ²Σ_pᵢ (W = Σwᵢ) = (1 − 1/W)·Σᵢ wᵢΣ_pᵢ + (1/W)·Σᵢ wᵢ(1 − wᵢ)Σ_pᵢ.
     Matrix3 S = scatter_;
     if (settings.compensate_noise_bias) {
-      Matrix3 shed_cov;
-      shed_cov << shed_cov_(0), shed_cov_(1), shed_cov_(2), shed_cov_(1), shed_cov_(3), shed_cov_(4), shed_cov_(2),
-          shed_cov_(4), shed_cov_(5);
       const Matrix3 Sc =
-          scatter_ - ((Scalar(1) - Scalar(1) / n_pts) * sumOfPointCovariances() + shed_cov / n_pts);
+          scatter_ - ((Scalar(1) - Scalar(1) / n_pts) * sumOfPointCovariances() + symmetric(shed_cov_) / n_pts);
       const Scalar det_c = Sc(iu, iu) * Sc(iv, iv) - Sc(iu, iv) * Sc(iu, iv);
       if (Sc(iu, iu) > Scalar(0) && Sc(iv, iv) > Scalar(0) && det_c >= Scalar(0.25) * det_plain) {
         S = Sc;
@@ -386,13 +379,17 @@ class PlaneAccumulator {
  private:
   /// Through a signed integer: one instruction on x86-64, where unsigned 64-bit → float is several.
   static Scalar countAsScalar(std::uint64_t n) { return static_cast<Scalar>(static_cast<std::int64_t>(n)); }
-  /// W = Σwᵢ = count − Σ(1 − wᵢ): exactly the count when every weight is 1.
-  Scalar weight_sum() const noexcept { return countAsScalar(count_) - shed_; }
   /// Index of monomial p̃_i p̃_j (i, j in 0..3, 3 = the constant) in the 10-vector, and of
   /// covariance entry (j, k) in the 6-vector (the same table restricted to 0..2).
   static constexpr int sym(int i, int j) {
     constexpr int table[4][4] = {{0, 1, 2, 6}, {1, 3, 4, 7}, {2, 4, 5, 8}, {6, 7, 8, 9}};
     return table[i][j];
+  }
+  /// The symmetric 3x3 matrix of a covariance 6-vector (xx xy xz yy yz zz).
+  static Matrix3 symmetric(const Eigen::Matrix<Scalar, 6, 1>& c) {
+    Matrix3 S;
+    S << c(0), c(1), c(2), c(1), c(3), c(4), c(2), c(4), c(5);
+    return S;
   }
   static Matrix4 unpack(const Eigen::Matrix<Scalar, 10, 1>& v) {
     Matrix4 W;
@@ -429,7 +426,8 @@ class PlaneAccumulator {
 /// ∂(a, b, δ)/∂pᵢ for one point pᵢ (world, xyz columns) of the least-squares fit `fit`
 /// (eq. 8, DESIGN §4): −A⁻¹ (rᵢ E + qᵢ Ωᵀ) P, with qᵢ = (u′, v′, 1), rᵢ = qᵢᵀn + w′, E = diag(1,1,0),
 /// P the xyz → uvw permutation, A = fit.normal_matrix (noise-compensated when the fit was: the
-/// compensation does not depend on the points, so the derivative keeps this form).
+/// compensation does not depend on the points, so the derivative keeps this form). For a point
+/// added with weight w the fit moves by w times this.
 template <typename Scalar>
 Mat3<Scalar> fitJacobianWrtPoint(const PlaneFit<Scalar>& fit, const Vec3<Scalar>& p_world) {
   const Plane<Scalar>& pl = fit.plane;

@@ -994,7 +994,7 @@ class VoxelMap {
     // surface is the surface's, whatever p's noise along the normal. Judged by p itself, a surface
     // 1–2σ from a face shares only the points whose noise pushed them towards it.
     Vector3 d = p;
-    if (settings_.face_margin_shares && v != VoxelHashTable::kEmpty) projectOntoVoxelPlane(v, p, cov, d);
+    if (marginShares() && v != VoxelHashTable::kEmpty) projectOntoVoxelPlane(v, p, cov, d);
     const Scalar k2 = settings_.face_margin_sigma * settings_.face_margin_sigma, cap2 = Scalar(0.25) * vs * vs;
     const std::int32_t k[3] = {key.x, key.y, key.z};
     const Scalar min_cos = Scalar(0.8660254037844386);  // cos 30°
@@ -1022,12 +1022,16 @@ class VoxelMap {
     return count;
   }
 
-  /// Weight of each of `takers` voxels that take one point (face margin): 1/takers with
-  /// face_margin_shares and merging, so that the point counts once in a father of several of them;
-  /// otherwise 1 (whole copies).
+  /// Whether the face margin splits its points into shares (VoxelMapSettings::face_margin_shares,
+  /// which needs the margin and merging).
+  bool marginShares() const noexcept {
+    return settings_.face_margin_sigma > Scalar(0) && settings_.face_margin_shares && settings_.merging;
+  }
+
+  /// Weight of each of `takers` voxels that take one point (face margin): 1/takers with shares, so
+  /// that the point counts once in a father of several of them; otherwise 1 (whole copies).
   Scalar shareWeight(std::size_t takers) const noexcept {
-    return settings_.face_margin_shares && settings_.merging && takers > 1 ? Scalar(1) / static_cast<Scalar>(takers)
-                                                                            : Scalar(1);  // whole copies
+    return marginShares() && takers > 1 ? Scalar(1) / static_cast<Scalar>(takers) : Scalar(1);
   }
 
   /// Adds p with weight w to each margin receiver (marginReceivers) that still collects.
@@ -1337,7 +1341,7 @@ void VoxelMap<Scalar>::insertOne(const Vector3& p, const Matrix3& cov, InsertRes
   if (settings_.assign_by_projection && v != VoxelHashTable::kEmpty && routeByProjection(p, cov, *key, v))
     ++res.routed;
   const bool margin = settings_.face_margin_sigma > Scalar(0);
-  const bool shares = margin && settings_.face_margin_shares && settings_.merging;
+  const bool shares = marginShares();
   std::uint32_t receivers[3];
   std::size_t shared = 0;
   Scalar w = Scalar(1);
