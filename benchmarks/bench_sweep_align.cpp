@@ -6,6 +6,7 @@
 // (convergence thresholds 0), so the ratio is the cost per iteration: re-matching, the residuals'
 // Jacobians (1×6 for the rigid case, 1×12 with the rotation at each point's time for the sweep) and
 // the normal equations.
+#include <cmath>
 #include <cstddef>
 #include <memory>
 #include <vector>
@@ -124,6 +125,27 @@ void BM_SweepAlignOwnBuffer(benchmark::State& state) {
   state.counters["points"] = double(f.sweep.sweep.size());
 }
 BENCHMARK(BM_SweepAlignOwnBuffer)->Unit(benchmark::kMillisecond);
+
+// What the prior-held test (LidarOdometrySettings::unsure_points_over_prior_information) adds to
+// every iteration that has a motion prior: for the sweep, the end's information with the start
+// marginalised and its generalised eigenvalues against the end prior (Arg 1); for a rigid
+// alignment the eigenvalues alone (Arg 0). Against BM_SweepAlign's time per iteration (5 a call).
+void BM_PriorHeldTest(benchmark::State& state) {
+  Eigen::Matrix<double, 12, 12> A;
+  for (int i = 0; i < 144; ++i) A(i / 12, i % 12) = std::sin(1.0 + i);  // fixed, full rank
+  const Eigen::Matrix<double, 12, 12> H = 1e4 * (A * A.transpose()) + Eigen::Matrix<double, 12, 12>::Identity();
+  Eigen::Matrix<double, 6, 6> Omega_b = Eigen::Matrix<double, 6, 6>::Zero(), Omega_e = Omega_b;
+  Omega_b.diagonal() << 1.1e7, 1.1e7, 1.1e7, 1e6, 1e6, 1e6;
+  Omega_e.diagonal() << 2500, 2500, 2500, 2500, 2500, 2500;
+  const bool sweep = state.range(0) != 0;
+  for (auto _ : state) {
+    const Eigen::Matrix<double, 6, 1> l =
+        sweep ? vmpp_examples::informationOverPrior(vmpp_examples::endInformation(H, Omega_b), Omega_e)
+              : vmpp_examples::informationOverPrior(H.topLeftCorner<6, 6>(), Omega_e);
+    benchmark::DoNotOptimize(l);
+  }
+}
+BENCHMARK(BM_PriorHeldTest)->ArgName("sweep")->Arg(0)->Arg(1)->Unit(benchmark::kMicrosecond);
 
 }  // namespace
 

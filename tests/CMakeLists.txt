@@ -97,10 +97,13 @@ set_tests_properties(vmpp_lo_sim_corridor PROPERTIES PASS_REGULAR_EXPRESSION
 # creeping; 135, 0.14° off, where one residual of 2379 entering and leaving drove a 2-cycle of
 # 0.009° steps). The bound is ATE < 0.015 m, at most two scans unsure, and no pose implausible: the
 # truth itself leaves constant velocity by 5.7° there, against the 29° that the motion test
-# (LidarOdometrySettings::max_angular_acceleration_radps2) allows at 10 Hz.
+# (LidarOdometrySettings::max_angular_acceleration_radps2) allows at 10 Hz. Measured again with the
+# prior-held test: ATE 0.0056 m, one scan unsure, and no scan with a direction the motion prior
+# holds (LidarOdometrySettings::unsure_points_over_prior_information), which the bound requires:
+# the spinning LiDAR sees the side walls and the floor through the turn.
 add_test(NAME vmpp_lo_sim_corridor_corner COMMAND vmpp_lo --scene corridor --duration 20)
 set_tests_properties(vmpp_lo_sim_corridor_corner PROPERTIES PASS_REGULAR_EXPRESSION
-                     "\"scans\": 200, \"ate_rmse_m\": 0\\.(00|01[0-4])[0-9]*,.*\"unsure_scans\": [0-2],.*\"implausible_motion_scans\": 0,")
+                     "\"scans\": 200, \"ate_rmse_m\": 0\\.(00|01[0-4])[0-9]*,.*\"unsure_scans\": [0-2],.*\"implausible_motion_scans\": 0, \"prior_held_scans\": 0,")
 # The rosette's first 10 s in the forest, its map started from the sweeps of the first second
 # (--static-start 1; the scene stands still for 2 s): measured ATE 0.0110 m (0.0169 m without the
 # motion prior); without a static start and before trace admission and the motion prior 0.128 m,
@@ -122,10 +125,15 @@ set_tests_properties(vmpp_lo_sim_street_rosette PROPERTIES PASS_REGULAR_EXPRESSI
 # the optical axis (the view of a square corridor is nearly the same turned by 90°) and the run
 # is lost: ATE 56 m (1.65 m before the prediction's step-before rule, LidarOdometry::lastMotion).
 # The bound, ATE < 0.35 m with the prior reported, fails for that and for a corner error three
-# times as large.
+# times as large. (Measured again with the prior-held test, the code since the figures above: ATE
+# 0.307 m.) At the corner the view ahead holds the end wall and strips of floor and side wall, and
+# the motion prior holds the pose along the wall: scans 127–137 report a direction held by the
+# prior (LidarOdometrySettings::unsure_points_over_prior_information), 11 of the 200, where the
+# error grows from 2 cm to 0.9 m (1.1 m at scan 138). The bound, 8–14 such scans, fails if the
+# corner goes unflagged or the flag spreads to the straights.
 add_test(NAME vmpp_lo_sim_corridor_rosette COMMAND vmpp_lo --scene corridor --lidar rosette --duration 20)
 set_tests_properties(vmpp_lo_sim_corridor_rosette PROPERTIES PASS_REGULAR_EXPRESSION
-                     "\"scans\": 200, \"ate_rmse_m\": 0\\.([0-2]|3[0-4])[0-9]*,.*\"prior_acceleration_mps2\": 4\\.0000,")
+                     "\"scans\": 200, \"ate_rmse_m\": 0\\.([0-2]|3[0-4])[0-9]*,.*\"prior_held_scans\": ([89]|1[0-4]),.*\"prior_acceleration_mps2\": 4\\.0000,")
 # The first 90 s of the `dynamic` scene (two corridor laps; panels close 0.2 m in front of the
 # walls at 30 s; 900 of its 1263 scans, through the first lap's slips at the start's corner),
 # defaults: measured ATE 0.130 m (a 0.21 m step in the sweep in which the panels slide, README),

@@ -5,6 +5,7 @@
 #pragma once
 
 #include <cmath>
+#include <limits>
 #include <vector>
 
 #include <Eigen/Dense>
@@ -106,7 +107,33 @@ struct AlignResult {
   bool converged = false;
   /// Smallest eigenvalue of H relative to the largest: near 0 means a degenerate geometry.
   double relative_min_information = 0.0;
+  /// With a pose prior, the points' information measured in the prior's: the generalised
+  /// eigenvalues λ of H_points v = λ Ω_prior v at the last iteration, ascending
+  /// (informationOverPrior). λ < 1 in a direction v: the points tell less there than the prior
+  /// does, and the pose along v is more the prediction than the map. Unlike
+  /// relative_min_information this does not compare radians with metres. +∞ without a prior (or
+  /// with a prior that leaves a direction free); 0 with a prior when too few points matched to
+  /// solve a step.
+  Eigen::Matrix<double, 6, 1> points_over_prior_information =
+      Eigen::Matrix<double, 6, 1>::Constant(std::numeric_limits<double>::infinity());
 };
+
+/// The generalised eigenvalues λ of H v = λ Ω v, ascending: in each direction, the information H
+/// holds in units of Ω's. Invariant under any change of coordinates (rad against m, body against
+/// world): with S invertible, (SᵀHS, SᵀΩS) has the same λ. +∞ for all six when Ω is not positive
+/// definite or H is not finite.
+inline Eigen::Matrix<double, 6, 1> informationOverPrior(const Eigen::Matrix<double, 6, 6>& H,
+                                                        const Eigen::Matrix<double, 6, 6>& Omega) {
+  const Eigen::Matrix<double, 6, 1> none = Eigen::Matrix<double, 6, 1>::Constant(std::numeric_limits<double>::infinity());
+  if (!H.allFinite() || !Omega.allFinite()) return none;
+  const Eigen::LLT<Eigen::Matrix<double, 6, 6>> llt(Omega);
+  if (llt.info() != Eigen::Success) return none;
+  // L⁻¹ H L⁻ᵀ, whose ordinary eigenvalues are the generalised ones.
+  Eigen::Matrix<double, 6, 6> C = llt.matrixL().solve(H);
+  C = llt.matrixL().solve(Eigen::Matrix<double, 6, 6>(C.transpose()));
+  const Eigen::SelfAdjointEigenSolver<Eigen::Matrix<double, 6, 6>> es(0.5 * (C + C.transpose()), Eigen::EigenvaluesOnly);
+  return es.info() == Eigen::Success ? Eigen::Matrix<double, 6, 1>(es.eigenvalues()) : none;
+}
 
 /// The weight of one residual in every solve of both aligners: wᵢ = ψ(zᵢ)/σᵢ² with the Huber weight
 /// ψ(z) = min(1, k/z) on z = |h|/√(σ² + J Σ_pose Jᵀ): h normalised by its predicted spread with the
@@ -169,7 +196,10 @@ AlignResult alignToMap(const vmpp::PointToPlaneMatcher<double>& matcher, const C
     res.iterations = it + 1;
     matchAllWithThreads(matcher, cloud_body, res.T_world_body, noise, residuals, &cov_gate, s.threads);
     res.residuals = residuals.size();
-    if (residuals.size() < 6) return res;
+    if (residuals.size() < 6) {
+      if (pose_prior) res.points_over_prior_information.setZero();  // no step: the points told nothing
+      return res;
+    }
     Eigen::Matrix<double, 6, 6> H;
     Eigen::Matrix<double, 6, 1> g;
     huberNormalEquations(residuals, cov_gate, s.huber_k, H, g);
@@ -180,6 +210,7 @@ AlignResult alignToMap(const vmpp::PointToPlaneMatcher<double>& matcher, const C
     if (pose_prior) {
       Eigen::Matrix<double, 6, 1> prior_g = Eigen::Matrix<double, 6, 1>::Zero();
       pose_prior->addTo(res.T_world_body, prior_information, prior_g);
+      res.points_over_prior_information = informationOverPrior(H, prior_information);
       H += prior_information;
       g += prior_g;
     }

@@ -69,7 +69,7 @@ ScanResult LidarOdometry::alignSweep(const std::vector<SweepPoint>& sweep, const
   out.covariance = res.end.covariance;
   out.inlier_fraction = double(res.end.residuals) / double(sweep.size());
   out.iterations = res.end.iterations;
-  setDoubtFlags(out, res.end.converged, res.end.relative_min_information);
+  setDoubtFlags(out, res.end);
   return out;
 }
 
@@ -106,7 +106,7 @@ ScanResult LidarOdometry::insert(const std::vector<Eigen::Vector3d>& scan_body, 
   aligned.ms_insert = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t_insert).count();
   poses_.push_back(aligned.T_world_body);
   implausible_.push_back(aligned.implausible_motion);
-  unsure_.push_back(aligned.unsure);
+  unsure_fit_.push_back(aligned.unsure_fit);
   last_covariance_ = aligned.covariance;
   return aligned;
 }
@@ -202,10 +202,10 @@ ScanResult LidarOdometry::alignFrom(const std::vector<Eigen::Vector3d>& scan_bod
     out.covariance = res.covariance;
     out.inlier_fraction = frac;
     out.iterations = res.iterations;
-    setDoubtFlags(out, res.converged, res.relative_min_information);
+    setDoubtFlags(out, res);
   } else {  // empty scan: keep the prediction, flag it
     out.T_world_body = T_world_body_predicted;
-    out.unsure = out.alignment_failed = true;
+    out.unsure = out.unsure_fit = out.alignment_failed = true;
     out.inlier_fraction = 0.0;
   }
   return out;

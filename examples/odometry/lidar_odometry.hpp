@@ -21,8 +21,10 @@
 // two further seeds — no motion and doubled motion — with doubled prior uncertainty (the gate's, and
 // the motion prior's, which stays at the prediction), and the result with most inliers is kept.
 // The scan is reported as retried, and as unsure when the result is still poor (few inliers, no
-// convergence, or a degenerate information matrix), or when the pose leaves constant velocity by
-// more than a body can accelerate in one scan period (a slip).
+// convergence, or a degenerate information matrix), when the pose leaves constant velocity by
+// more than a body can accelerate in one scan period (a slip), or when in some direction the points
+// tell less of the pose than the motion prior does (a view the map cannot fix, such as a wall
+// ahead and nothing else: the pose there is the prediction).
 //
 // For sweeps whose points carry their times, alignSweep() then solves the sweep's start and end
 // poses with its points (sweep_aligner.hpp), so that the de-skew follows the motion found, and
@@ -41,6 +43,7 @@
 #include <memory>
 #include <stdexcept>
 #include <unordered_map>
+#include <limits>
 #include <vector>
 
 #include <Eigen/Geometry>
@@ -86,6 +89,12 @@ struct LidarOdometrySettings {
   /// A scan is also reported unsure below this inlier fraction or this relative minimum information.
   double unsure_inlier_fraction = 0.2;
   double unsure_relative_information = 1e-4;
+  /// A scan is also reported unsure where, in some direction, the points tell less of the pose than
+  /// this many times what the motion prior tells (AlignResult::points_over_prior_information; the
+  /// count is ScanResult::prior_held_directions): the pose there is the constant-velocity prediction
+  /// more than the map's, whatever the units. 1 flags a direction the prior holds at least as
+  /// firmly as the points; 0 turns the test off; without the motion prior it does not apply.
+  double unsure_points_over_prior_information = 1.0;
   /// Motion plausibility. An aligned pose that leaves the constant-velocity extrapolation
   /// (LidarOdometry::lastMotion: of the last two poses, or of the two before an implausible last
   /// one that followed a sure one) by more than a body accelerating at max_acceleration_mps2 (or
@@ -160,6 +169,8 @@ struct LidarOdometrySettings {
         throw std::invalid_argument("LidarOdometrySettings::coarse_voxels_m must all exceed the fine voxel size");
     if (!std::is_sorted(coarse_voxels_m.rbegin(), coarse_voxels_m.rend()))
       throw std::invalid_argument("LidarOdometrySettings::coarse_voxels_m must be ordered coarsest first");
+    if (!(unsure_points_over_prior_information >= 0.0) || !std::isfinite(unsure_points_over_prior_information))
+      throw std::invalid_argument("LidarOdometrySettings::unsure_points_over_prior_information must be finite and >= 0");
     if (coarse_stride == 0) throw std::invalid_argument("LidarOdometrySettings::coarse_stride must be >= 1");
     if (coarse_iterations < 1) throw std::invalid_argument("LidarOdometrySettings::coarse_iterations must be >= 1");
     if (!(fine_prior_scale > 0.0)) throw std::invalid_argument("LidarOdometrySettings::fine_prior_scale must be > 0");
@@ -191,12 +202,25 @@ struct ScanResult {
   double inlier_fraction = 1.0;  ///< residuals kept at the last fine iteration / points
   int iterations = 0;            ///< fine-level iterations of the kept result
   bool retried = false;
-  /// The alignment is doubtful: alignment_failed, implausible_motion, or the scan was retried and its
+  /// The alignment is doubtful: alignment_failed, implausible_motion, prior_held_directions > 0,
+  /// or the scan was retried and its
   /// inlier fraction is still below retry_inlier_ratio × the median so far.
   bool unsure = false;
   /// The pose is further from the constant-velocity extrapolation (LidarOdometry::lastMotion) than
   /// the settings' accelerations allow in one scan period (LidarOdometrySettings::max_acceleration_mps2).
   bool implausible_motion = false;
+  /// Directions (of six) in which the points told less of the pose than
+  /// LidarOdometrySettings::unsure_points_over_prior_information times the motion prior did, and
+  /// the smallest such ratio (AlignResult::points_over_prior_information; +∞ without the prior).
+  /// A direction held by the prior is one the map cannot see (a wall ahead and nothing else): the
+  /// pose is the prediction there, and the scan is unsure.
+  int prior_held_directions = 0;
+  double min_points_over_prior_information = std::numeric_limits<double>::infinity();
+  /// Unsure for a reason other than prior_held_directions. lastMotion's rule after an implausible
+  /// pose reads this: the rule was measured without the prior-held test, and with it the rosette
+  /// `dynamic` (seed 1) went from 0.43 to 2.3 m ATE, every other simulated scene and `balm_dev`
+  /// unchanged; so the test reports and does not steer.
+  bool unsure_fit = false;
   /// The alignment itself failed: no convergence, an inlier fraction under unsure_inlier_fraction,
   /// or a degenerate information matrix (or an empty scan). A motion found without it is worth
   /// de-skewing by even when the scan's support is low, as vmpp_lo's de-skew passes do.
@@ -267,7 +291,7 @@ class LidarOdometry {
 
   /// What constant velocity predicts for the next scan: the motion between the last two poses,
   /// T_world_prev⁻¹·T_world_last (identity before the second scan) — unless the last pose was
-  /// implausible (ScanResult::implausible_motion) and the one before it was sure, when it is the
+  /// implausible (ScanResult::implausible_motion) and the one before it was sure (ScanResult::unsure_fit), when it is the
   /// step before. A pose that leaves constant velocity further than the platform can accelerate is
   /// a jump of the estimate, a slip or its correction, not a velocity: taken as one, the motion
   /// prior (prior_acceleration_mps2) carries it on, scan after scan, where the map leaves the
@@ -279,7 +303,7 @@ class LidarOdometry {
   /// motion test (implausibleMotion) uses the same prediction.
   Eigen::Isometry3d lastMotion() const {
     const std::size_t n = poses_.size();
-    if (n >= 3 && implausible_.back() && !unsure_[n - 2]) return poses_[n - 3].inverse() * poses_[n - 2];
+    if (n >= 3 && implausible_.back() && !unsure_fit_[n - 2]) return poses_[n - 3].inverse() * poses_[n - 2];
     return n >= 2 ? poses_[n - 2].inverse() * poses_.back() : Eigen::Isometry3d::Identity();
   }
 
@@ -315,13 +339,17 @@ class LidarOdometry {
   }
 
   /// alignment_failed, implausible_motion and unsure of an alignment result whose T_world_body,
-  /// inlier_fraction and retried are set.
-  void setDoubtFlags(ScanResult& out, bool converged, double relative_min_information) const {
-    out.alignment_failed = !converged || out.inlier_fraction < s_.unsure_inlier_fraction ||
-                           relative_min_information < s_.unsure_relative_information;
+  /// inlier_fraction and retried are set, from the alignment's result.
+  void setDoubtFlags(ScanResult& out, const AlignResult& res) const {
+    out.alignment_failed = !res.converged || out.inlier_fraction < s_.unsure_inlier_fraction ||
+                           res.relative_min_information < s_.unsure_relative_information;
     out.implausible_motion = implausibleMotion(out.T_world_body);
-    out.unsure = out.alignment_failed || out.implausible_motion ||
-                 (out.retried && lowInlierFraction(out.inlier_fraction));
+    out.min_points_over_prior_information = res.points_over_prior_information(0);
+    out.prior_held_directions = 0;
+    for (int i = 0; i < 6; ++i)
+      out.prior_held_directions += res.points_over_prior_information(i) < s_.unsure_points_over_prior_information ? 1 : 0;
+    out.unsure_fit = out.alignment_failed || out.implausible_motion || (out.retried && lowInlierFraction(out.inlier_fraction));
+    out.unsure = out.unsure_fit || out.prior_held_directions > 0;
   }
 
   /// T_world_body leaves the constant-velocity extrapolation (lastMotion) by more than 0.5·a·T² in
@@ -372,7 +400,7 @@ class LidarOdometry {
   std::vector<std::unique_ptr<vmpp::VoxelMapd>> coarse_;
   std::vector<std::unique_ptr<vmpp::PointToPlaneMatcher<double>>> coarse_matchers_;
   std::vector<Eigen::Isometry3d> poses_;
-  std::vector<bool> implausible_, unsure_;  ///< ScanResult::implausible_motion and unsure of each of poses_
+  std::vector<bool> implausible_, unsure_fit_;  ///< ScanResult::implausible_motion and unsure_fit of each of poses_
   Eigen::Matrix<double, 6, 6> last_covariance_ = Eigen::Matrix<double, 6, 6>::Zero();  ///< of poses_.back()
   /// The motion prior's centre (the last alignFrom's prediction) and the widening its kept result
   /// had (2 after a retry), for alignSweep.

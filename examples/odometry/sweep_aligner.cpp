@@ -52,7 +52,10 @@ SweepAlignResult alignSweepToMap(const vmpp::PointToPlaneMatcher<double>& matche
     placeInEnd(m);
     matchAllWithThreads(matcher, scan_end, m.end(), noise, residuals, &cov_gate, a.threads);
     res.end.residuals = residuals.size();
-    if (residuals.size() < 6) return res;
+    if (residuals.size() < 6) {
+      if (end_prior) res.end.points_over_prior_information.setZero();
+      return res;
+    }
     Mat12 H = Mat12::Zero();
     Vec12 g = Vec12::Zero();
     for (const auto& r : residuals) {
@@ -75,7 +78,12 @@ SweepAlignResult alignSweepToMap(const vmpp::PointToPlaneMatcher<double>& matche
     Mat12 prior_information = Mat12::Zero();
     Vec12 prior_g = Vec12::Zero();
     continuity.addTo(m.begin(), prior_information.topLeftCorner<6, 6>(), prior_g.head<6>());
-    if (end_prior) end_prior->addTo(m.end(), prior_information.bottomRightCorner<6, 6>(), prior_g.tail<6>());
+    if (end_prior) {
+      end_prior->addTo(m.end(), prior_information.bottomRightCorner<6, 6>(), prior_g.tail<6>());
+      res.end.points_over_prior_information =
+          informationOverPrior(endInformation(H, prior_information.topLeftCorner<6, 6>()),
+                               prior_information.bottomRightCorner<6, 6>());
+    }
     H += prior_information;
     g += prior_g;
     const Eigen::LDLT<Mat12> ldlt(H);

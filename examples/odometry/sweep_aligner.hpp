@@ -180,11 +180,26 @@ struct SweepPointRotation {
   Eigen::Matrix3d E, Jr;
 };
 
+/// What the points (12×12 H over [δθ_b δt_b δθ_e δt_e]) and the start's prior (information Ω_b)
+/// tell of the end pose: the end's information with the start marginalised,
+/// H_ee − H_eb (H_bb + Ω_b)⁻¹ H_be (the inverse of the end block of (H + diag(Ω_b, 0))⁻¹ where
+/// that inverse exists).
+inline Eigen::Matrix<double, 6, 6> endInformation(const Eigen::Matrix<double, 12, 12>& H,
+                                                  const Eigen::Matrix<double, 6, 6>& Omega_begin) {
+  const Eigen::Matrix<double, 6, 6> Hbb = H.topLeftCorner<6, 6>() + Omega_begin;
+  const Eigen::Matrix<double, 6, 6> Hbe = H.topRightCorner<6, 6>();
+  const Eigen::LDLT<Eigen::Matrix<double, 6, 6>> ldlt(Hbb);
+  const Eigen::Matrix<double, 6, 6> I = H.bottomRightCorner<6, 6>() - Hbe.transpose() * ldlt.solve(Hbe);
+  return 0.5 * (I + I.transpose());
+}
+
 struct SweepAlignResult {
   /// The end pose, its covariance (the end's block of the 12×12 H⁻¹ M H⁻¹ with the errors the
   /// points of one plane share, shared_plane_covariance.hpp; of H⁻¹ with
   /// AlignSettings::shared_plane_errors off; [δθ_e δt_e]), iterations,
-  /// residuals, convergence, and the end block's relative minimum information.
+  /// residuals, convergence, and the end block's relative minimum information; with an end prior,
+  /// the end's information from the points and the start's prior (endInformation) in units of the
+  /// end prior's (AlignResult::points_over_prior_information).
   AlignResult end;
   Eigen::Isometry3d T_world_begin = Eigen::Isometry3d::Identity();
 };

@@ -78,6 +78,10 @@ int main(int argc, char** argv) {
       ->check(CLI::PositiveNumber);
   app.add_option("--shared-plane-errors", lo.align.shared_plane_errors,
                  "pose covariance counts the error the points on one plane share (1, default) or is H^-1 (0)");
+  app.add_option("--unsure-points-over-prior", lo.unsure_points_over_prior_information,
+                 "a scan is unsure where in some direction the points tell less of the pose than this many times the "
+                 "motion prior does (0: off)")
+      ->check(CLI::NonNegativeNumber);
   app.add_option("--static-start", static_start_s,
                  "the sensor stands still for this many seconds from the first scan: those scans go into the map at "
                  "the first pose, unaligned (needs scan times: --scene, or DIR/times.txt)")
@@ -209,7 +213,7 @@ int main(int argc, char** argv) {
     vmpp_examples::LidarOdometry odom(lo);
     std::vector<Eigen::Isometry3d> est, ref = seq.poses;
     std::vector<double> times = seq.times, ms_scan, ms_load, ms_down, ms_register, ms_align, ms_insert;
-    std::size_t unsure = 0, retried = 0, implausible = 0, static_scans = 0, reopened = 0, restarted = 0;
+    std::size_t unsure = 0, retried = 0, implausible = 0, prior_held = 0, static_scans = 0, reopened = 0, restarted = 0;
     Eigen::Isometry3d T_first_lidar = Eigen::Isometry3d::Identity();  // simulated: the world is the first sweep's end
     // Error of the estimate T of scan i against the reference, both taken relative to their first pose.
     const auto errorAgainstReference = [&](std::size_t i, const Eigen::Isometry3d& T) -> Eigen::Isometry3d {
@@ -304,6 +308,7 @@ int main(int argc, char** argv) {
       unsure += r.unsure ? 1 : 0;
       retried += r.retried ? 1 : 0;
       implausible += r.implausible_motion ? 1 : 0;
+      prior_held += r.prior_held_directions > 0 ? 1 : 0;
       reopened += r.reopened_voxels;
       restarted += r.restarted_voxels;
       const Eigen::Isometry3d& T = r.T_world_body;
@@ -311,6 +316,9 @@ int main(int argc, char** argv) {
         std::fprintf(stderr, "\nscan %zu: %zu points, inliers %.3f, %d iterations%s%s%s", i, scan.size(),
                      r.inlier_fraction, r.iterations, r.retried ? ", retried" : "", r.unsure ? ", UNSURE" : "",
                      r.implausible_motion ? ", implausible motion" : "");
+        if (r.prior_held_directions > 0)
+          std::fprintf(stderr, ", %d direction%s held by the prior (points/prior information %.2f)",
+                       r.prior_held_directions, r.prior_held_directions > 1 ? "s" : "", r.min_points_over_prior_information);
         // Largest standard deviation of the pose, and with a reference the error so far.
         const Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> cov_t(r.covariance.bottomRightCorner<3, 3>());
         std::fprintf(stderr, ", sigma_t_max %.3f m", std::sqrt(std::max(0.0, cov_t.eigenvalues()(2))));
@@ -361,7 +369,7 @@ int main(int argc, char** argv) {
        << ", \"ms_map_insert_median\": " << percentile(ms_insert, 0.5)
        << ", \"peak_rss_mb\": " << double(ru.ru_maxrss) / 1024.0 << ", \"fathers\": " << st.fathers
        << ", \"planar_voxels\": " << st.planar_voxels << ", \"unsure_scans\": " << unsure << ", \"retried_scans\": " << retried
-       << ", \"implausible_motion_scans\": " << implausible << ", \"scan_period_s\": " << lo.scan_period_s
+       << ", \"implausible_motion_scans\": " << implausible << ", \"prior_held_scans\": " << prior_held << ", \"scan_period_s\": " << lo.scan_period_s
        << ", \"prior_acceleration_mps2\": " << lo.prior_acceleration_mps2
        << ", \"prior_angular_acceleration_radps2\": " << lo.prior_angular_acceleration_radps2
        << ", \"shared_plane_errors\": " << (lo.align.shared_plane_errors ? "true" : "false")

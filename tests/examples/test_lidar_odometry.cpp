@@ -288,6 +288,64 @@ TEST_CASE("LidarOdometry: a scan whose re-initialisation leaves its inlier fract
   CHECK_FALSE(l.unsure);
 }
 
+// A floor and a wall ahead of it leave the motion along the wall unobserved (the wall's normal and
+// the floor's fix four directions): the motion prior holds that direction, and the scan says so.
+// A third, perpendicular wall fixes it, and the same scan is sure. On 10 800 points the relative
+// test (unsure_relative_information) flags the same scan, since its largest information is large;
+// it is turned off here so that the prior-held test is seen alone. (Where they differ, on a
+// simulated rosette corridor facing its end wall with 117 points, only the prior-held test flagged
+// the scans that slipped: README, "vmpp_lo on the simulator".)
+TEST_CASE("LidarOdometry: a direction only the motion prior holds makes the scan unsure", "[lidar_odometry]") {
+  const auto scene = [](bool side_wall) {
+    std::vector<Eigen::Vector3d> pts;
+    for (int i = 0; i < 60; ++i)
+      for (int j = 0; j < 60; ++j) {
+        pts.emplace_back(0.05 * i, -1.5 + 0.05 * j, -1.2);  // floor
+        pts.emplace_back(3.0, -1.5 + 0.05 * j, -1.2 + 0.05 * i);  // wall ahead, normal x
+        if (side_wall) pts.emplace_back(0.05 * i, 1.5, -1.2 + 0.05 * j);  // wall to the left, normal y
+      }
+    return pts;
+  };
+  for (const bool side_wall : {false, true}) {
+    vmpp_examples::LidarOdometrySettings settings;
+    settings.unsure_relative_information = 0.0;
+    vmpp_examples::LidarOdometry odom(settings);
+    const std::vector<Eigen::Vector3d> pts = scene(side_wall);
+    odom.process(pts);
+    const auto r = odom.process(pts);  // standing still: the same scan again
+    INFO((side_wall ? "with" : "without") << " the side wall; iterations " << r.iterations << ", inliers " << r.inlier_fraction << ", retried " << r.retried << "; points / prior information "
+                                          << r.min_points_over_prior_information);
+    CHECK(r.aligned);
+    // Stays where it stood (blends of floor and wall in the voxels along their edges move it by 2 mm).
+    CHECK(r.T_world_body.translation().norm() < 0.01);
+    if (side_wall) {
+      CHECK_FALSE(r.alignment_failed);
+      CHECK_FALSE(r.unsure_fit);
+      CHECK(r.prior_held_directions == 0);
+      CHECK(r.min_points_over_prior_information > 10.0);
+      CHECK_FALSE(r.unsure);
+    } else {
+      // Along y the points tell a hundredth of what the prior does (the edge voxels' blends). (The
+      // iterations also end at their limit here, re-matching those blends: alignment_failed.)
+      CHECK(r.prior_held_directions >= 1);
+      CHECK(r.min_points_over_prior_information < 0.1);
+      CHECK(r.unsure);
+    }
+  }
+  // 0 turns the test off; a negative ratio is refused.
+  vmpp_examples::LidarOdometrySettings off;
+  off.unsure_relative_information = 0.0;
+  off.unsure_points_over_prior_information = 0.0;
+  vmpp_examples::LidarOdometry odom(off);
+  odom.process(scene(false));
+  const auto r = odom.process(scene(false));
+  CHECK(r.prior_held_directions == 0);
+  CHECK(r.min_points_over_prior_information < 0.1);  // still reported
+  vmpp_examples::LidarOdometrySettings bad;
+  bad.unsure_points_over_prior_information = -1.0;
+  CHECK_THROWS_WITH(vmpp_examples::LidarOdometry(bad), Catch::Contains("unsure_points_over_prior_information"));
+}
+
 TEST_CASE("LidarOdometry: a scan that matches nothing reports the prior, not an information it lacks", "[lidar_odometry]") {
   // The map: a floor patch; the scan: points 200 m away, in no voxel of the map.
   std::vector<Eigen::Vector3d> floor, far;
@@ -302,6 +360,7 @@ TEST_CASE("LidarOdometry: a scan that matches nothing reports the prior, not an 
   const auto r = odom.align(far);
   CHECK(r.unsure);
   CHECK(r.aligned);
+  CHECK(r.prior_held_directions == 6);  // no points matched: only the motion prior holds the pose
   // The fine level's prior: AlignSettings' sigmas scaled by fine_prior_scale (no H was solved).
   const double sr = settings.align.prior_rotation_sigma_rad * settings.fine_prior_scale;
   const double st = settings.align.prior_translation_sigma_m * settings.fine_prior_scale;
@@ -427,17 +486,26 @@ TEST_CASE("LidarOdometry: a pose off constant velocity by more than the platform
 
   // When the pose before the jump was itself unsure, the step into it is the likely slip that the
   // jump corrects: the last step stays the prediction.
-  vmpp_examples::LidarOdometry doubted;
-  doubted.insert(s.dense[0], doubted.align(s.dense[0]));
-  for (std::size_t k = 1; k < 8; ++k) doubted.process(s.sparse[k]);
-  vmpp_examples::ScanResult r8 = doubted.align(s.sparse[8]);
-  r8.unsure = true;  // as if the alignment had doubted it
-  doubted.insert(s.sparse[8], r8);
-  const auto r9_far = doubted.align(seenAfterJump(s, 9, far));
-  CHECK(r9_far.implausible_motion);
-  doubted.insert(seenAfterJump(s, 9, far), r9_far);
-  const auto& Q = doubted.poses();
-  CHECK(doubted.lastMotion().isApprox(Q[Q.size() - 2].inverse() * Q.back(), 1e-12));
+  // The rule reads unsure_fit: a pose unsure only because the motion prior held a direction of it
+  // (prior_held_directions) counts as sure there, as the rule was measured before that test.
+  for (const bool fit_doubted : {true, false}) {
+    vmpp_examples::LidarOdometry doubted;
+    doubted.insert(s.dense[0], doubted.align(s.dense[0]));
+    for (std::size_t k = 1; k < 8; ++k) doubted.process(s.sparse[k]);
+    vmpp_examples::ScanResult r8 = doubted.align(s.sparse[8]);
+    r8.unsure = true;  // as if the alignment had doubted it
+    r8.unsure_fit = fit_doubted;
+    if (!fit_doubted) r8.prior_held_directions = 1;
+    doubted.insert(s.sparse[8], r8);
+    const auto r9_far = doubted.align(seenAfterJump(s, 9, far));
+    CHECK(r9_far.implausible_motion);
+    doubted.insert(seenAfterJump(s, 9, far), r9_far);
+    const auto& Q = doubted.poses();
+    const std::size_t n = Q.size();
+    INFO("the pose before the jump doubted by the fit: " << fit_doubted);
+    if (fit_doubted) CHECK(doubted.lastMotion().isApprox(Q[n - 2].inverse() * Q[n - 1], 1e-12));
+    else CHECK(doubted.lastMotion().isApprox(Q[n - 3].inverse() * Q[n - 2], 1e-12));
+  }
 }
 
 namespace {

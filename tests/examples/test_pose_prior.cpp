@@ -4,7 +4,9 @@
 // the rest, and the posterior covariance of the free directions is the prior's.
 #include <catch2/catch.hpp>
 
+#include <algorithm>
 #include <cmath>
+#include <limits>
 #include <random>
 #include <vector>
 
@@ -143,6 +145,12 @@ TEST_CASE("alignToMap with a PosePrior: the map sets what it constrains, the pri
     CHECK(res.covariance(5, 5) < 1e-4 * 0.01);
     // relative_min_information is the map's: a floor leaves three directions without any.
     CHECK(res.relative_min_information < 1e-12);
+    // Measured in the prior's information: three directions with none from the points (the
+    // prior holds them), three where 2500 floor points outweigh it by far.
+    const Vec6 ratio = res.points_over_prior_information;
+    INFO("points / prior information " << ratio.transpose());
+    CHECK(ratio.head<3>().cwiseAbs().maxCoeff() < 1e-9);
+    CHECK(ratio(3) > 100.0);
   }
 }
 
@@ -180,4 +188,54 @@ TEST_CASE("alignToMap with a PosePrior: a map that constrains everything outweig
   CHECK((res.T_world_body.translation() - T_true.translation()).norm() < 1e-4);
   CHECK(Eigen::AngleAxisd(res.T_world_body.linear().transpose() * T_true.linear()).angle() < 1e-3 * 3.14159265358979 / 180);
   CHECK(res.relative_min_information > 1e-4);
+  INFO("points / prior information " << res.points_over_prior_information.transpose());
+  CHECK(res.points_over_prior_information(0) > 100.0);
+  // Without a prior there is nothing to measure against.
+  const auto no_prior = vmpp_examples::alignToMap(matcher, scan, noise, T_center, s, residuals);
+  CHECK(std::isinf(no_prior.points_over_prior_information(0)));
+}
+
+// informationOverPrior: the generalised eigenvalues of (H, Ω), which do not depend on the units or
+// the frame the pose perturbation is written in.
+TEST_CASE("informationOverPrior: generalised eigenvalues, invariant under a change of coordinates", "[pose_prior]") {
+  using namespace pose_prior_test;
+  // Diagonal: the ratios of the diagonals, ascending.
+  Vec6 h, o;
+  h << 4.0, 1e6, 30.0, 0.0, 5e4, 2.0;
+  o << 2.0, 1e4, 3.0, 1e3, 5e4, 4.0;
+  Vec6 expected;
+  expected << 0.0, 0.5, 1.0, 2.0, 10.0, 100.0;
+  CHECK((vmpp_examples::informationOverPrior(Mat6(h.asDiagonal()), Mat6(o.asDiagonal())) - expected).norm() < 1e-9);
+
+  std::mt19937 rng(11);
+  std::normal_distribution<double> n01(0.0, 1.0);
+  const auto randomMatrix = [&] {
+    Mat6 A;
+    for (int i = 0; i < 36; ++i) A(i / 6, i % 6) = n01(rng);
+    return A;
+  };
+  for (int trial = 0; trial < 20; ++trial) {
+    const Mat6 A = randomMatrix(), B = randomMatrix();
+    const Mat6 H = A * A.transpose();                        // points: any positive semi-definite
+    const Mat6 Omega = B * B.transpose() + 0.5 * Mat6::Identity();
+    const Vec6 lambda = vmpp_examples::informationOverPrior(H, Omega);
+    // Each λ makes H − λΩ singular: the eigenvalues of Ω⁻¹H, computed the general way.
+    Eigen::EigenSolver<Mat6> general(Omega.inverse() * H, false);
+    std::vector<double> ev;
+    for (int i = 0; i < 6; ++i) ev.push_back(general.eigenvalues()(i).real());
+    std::sort(ev.begin(), ev.end());
+    for (int i = 0; i < 6; ++i) CHECK(lambda(i) == Approx(ev[i]).margin(1e-9 * (1.0 + ev[5])));
+    // Radians against metres, or body against world: (SᵀHS, SᵀΩS) has the same λ.
+    Mat6 S = randomMatrix() + 3.0 * Mat6::Identity();
+    S.topRows<3>() *= 1e3;
+    const Vec6 moved = vmpp_examples::informationOverPrior(S.transpose() * H * S, S.transpose() * Omega * S);
+    CHECK((moved - lambda).norm() < 1e-7 * (1.0 + lambda.norm()));
+  }
+  // A prior that leaves a direction free (or one not finite) measures nothing.
+  Mat6 rot_only = Mat6::Zero();
+  rot_only.topLeftCorner<3, 3>() = 2500.0 * Eigen::Matrix3d::Identity();
+  CHECK(std::isinf(vmpp_examples::informationOverPrior(Mat6::Identity(), rot_only)(0)));
+  Mat6 bad = Mat6::Identity();
+  bad(2, 2) = std::numeric_limits<double>::quiet_NaN();
+  CHECK(std::isinf(vmpp_examples::informationOverPrior(bad, Mat6::Identity())(0)));
 }

@@ -102,6 +102,27 @@ TEST_CASE("SweepMotion: the 1x12 point-to-plane Jacobian against central differe
   }
 }
 
+// endInformation: the end's information with the start marginalised (its prior included) is the
+// inverse of the end block of the joint covariance.
+TEST_CASE("endInformation: the inverse of the end block of (H + diag(prior, 0))^-1", "[sweep_aligner]") {
+  std::mt19937 rng(23);
+  std::normal_distribution<double> n01(0.0, 1.0);
+  for (int trial = 0; trial < 20; ++trial) {
+    Eigen::Matrix<double, 12, 12> A;
+    for (int i = 0; i < 144; ++i) A(i / 12, i % 12) = n01(rng);
+    const Eigen::Matrix<double, 12, 12> H = A * A.transpose() + 0.1 * Eigen::Matrix<double, 12, 12>::Identity();
+    Eigen::Matrix<double, 6, 6> B;
+    for (int i = 0; i < 36; ++i) B(i / 6, i % 6) = n01(rng);
+    const Eigen::Matrix<double, 6, 6> Omega_b = 1e3 * (B * B.transpose()) + Eigen::Matrix<double, 6, 6>::Identity();
+    Eigen::Matrix<double, 12, 12> joint = H;
+    joint.topLeftCorner<6, 6>() += Omega_b;
+    const Eigen::Matrix<double, 6, 6> expected = Eigen::Matrix<double, 6, 6>(joint.inverse().bottomRightCorner<6, 6>()).inverse();
+    const Eigen::Matrix<double, 6, 6> got = vmpp_examples::endInformation(H, Omega_b);
+    CHECK((got - expected).norm() < 1e-8 * expected.norm());
+    CHECK((got - got.transpose()).norm() == 0.0);
+  }
+}
+
 TEST_CASE("alignSweepToMap: a corner sweep de-skewed by the wrong turn rate", "[sweep_aligner][sim]") {
   // The simulated corridor (seed 1, spinning LiDAR): scans 0–127 (every 2nd) go into the map at
   // their true poses, de-skewed with the true trajectory. At sweep 128 the turn rate steps from 0 to
