@@ -144,7 +144,10 @@ set_tests_properties(vmpp_lo_sim_corridor_rosette PROPERTIES PASS_REGULAR_EXPRES
 # and 302, a slip of 0.36 m at the start's corner and its return (530-532), and 544. Before the
 # motion prior there were 13, the corner's slips then being 530-533 and 543-549 (0.2-2.8 m). The
 # bound, 1-9, fails if the slide goes unflagged and if the slips of before, or flags on the good
-# path, come back.
+# path, come back. Measured again at a2ef0c3 (the code since the figures above): ATE 0.130 m, 7
+# scans unsure (129, 300-303, 524, 543), one pose implausible, the slide at scan 300 (0.23 m off
+# the truth); at the corner no step leaves constant velocity by more than the test allows now
+# (530-532 and 544 were flagged), the error there staying near the slide's 0.3 m.
 add_test(NAME vmpp_lo_sim_dynamic COMMAND vmpp_lo --scene dynamic --duration 90)
 set_tests_properties(vmpp_lo_sim_dynamic PROPERTIES PASS_REGULAR_EXPRESSION
                      "\"scans\": 900, \"ate_rmse_m\": 0\\.(0|1)[0-9]*,.*\"implausible_motion_scans\": [1-9],.*\"change_detection\": 5,")
