@@ -40,10 +40,10 @@
 #include <algorithm>
 #include <cmath>
 #include <cstddef>
+#include <limits>
 #include <memory>
 #include <stdexcept>
 #include <unordered_map>
-#include <limits>
 #include <vector>
 
 #include <Eigen/Geometry>
@@ -203,8 +203,8 @@ struct ScanResult {
   int iterations = 0;            ///< fine-level iterations of the kept result
   bool retried = false;
   /// The alignment is doubtful: alignment_failed, implausible_motion, prior_held_directions > 0,
-  /// or the scan was retried and its
-  /// inlier fraction is still below retry_inlier_ratio × the median so far.
+  /// or the scan was retried and its inlier fraction is still below retry_inlier_ratio × the
+  /// median so far.
   bool unsure = false;
   /// The pose is further from the constant-velocity extrapolation (LidarOdometry::lastMotion) than
   /// the settings' accelerations allow in one scan period (LidarOdometrySettings::max_acceleration_mps2).
@@ -291,8 +291,8 @@ class LidarOdometry {
 
   /// What constant velocity predicts for the next scan: the motion between the last two poses,
   /// T_world_prev⁻¹·T_world_last (identity before the second scan) — unless the last pose was
-  /// implausible (ScanResult::implausible_motion) and the one before it was sure (ScanResult::unsure_fit), when it is the
-  /// step before. A pose that leaves constant velocity further than the platform can accelerate is
+  /// implausible (ScanResult::implausible_motion) and the one before it was sure
+  /// (ScanResult::unsure_fit), when it is the step before. A pose that leaves constant velocity further than the platform can accelerate is
   /// a jump of the estimate, a slip or its correction, not a velocity: taken as one, the motion
   /// prior (prior_acceleration_mps2) carries it on, scan after scan, where the map leaves the
   /// direction weak. Measured on the simulator: the rosette street, seed 3, corrected a 0.5 m slide

@@ -313,8 +313,9 @@ TEST_CASE("LidarOdometry: a direction only the motion prior holds makes the scan
     const std::vector<Eigen::Vector3d> pts = scene(side_wall);
     odom.process(pts);
     const auto r = odom.process(pts);  // standing still: the same scan again
-    INFO((side_wall ? "with" : "without") << " the side wall; iterations " << r.iterations << ", inliers " << r.inlier_fraction << ", retried " << r.retried << "; points / prior information "
-                                          << r.min_points_over_prior_information);
+    INFO((side_wall ? "with" : "without") << " the side wall; iterations " << r.iterations << ", inliers "
+                                          << r.inlier_fraction << ", retried " << r.retried
+                                          << "; points / prior information " << r.min_points_over_prior_information);
     CHECK(r.aligned);
     // Stays where it stood (blends of floor and wall in the voxels along their edges move it by 2 mm).
     CHECK(r.T_world_body.translation().norm() < 0.01);
