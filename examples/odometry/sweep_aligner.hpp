@@ -150,10 +150,11 @@ struct PreparedSweep {
 /// sweep's start): de-skewed by `motion` at constant rate (deskewConstantMotion), down-sampled with
 /// each cell's mean time (voxelGridDownsampleTimed), and each cell's body point at that time
 /// recovered by the same motion. Non-finite points are dropped with their times; throws
-/// std::invalid_argument when the sizes differ.
+/// std::invalid_argument when the sizes differ. face_merge_m: see voxelGridDownsample.
 template <typename PointT>
 PreparedSweep prepareSweep(const std::vector<PointT>& points_body, const std::vector<float>& dt_s, double period_s,
-                           const Eigen::Isometry3d& motion, double leaf_m, double min_range_m, double max_range_m) {
+                           const Eigen::Isometry3d& motion, double leaf_m, double min_range_m, double max_range_m,
+                           double face_merge_m = 0.0) {
   if (dt_s.size() != points_body.size())
     throw std::invalid_argument("prepareSweep: " + std::to_string(points_body.size()) + " points but " +
                                 std::to_string(dt_s.size()) + " point times");
@@ -162,7 +163,7 @@ PreparedSweep prepareSweep(const std::vector<PointT>& points_body, const std::ve
   for (std::size_t j = 0; j < points_body.size(); ++j)
     if (points_body[j].allFinite()) finite.push_back(points_body[j]), finite_dt.push_back(dt_s[j]);
   const auto cells = voxelGridDownsampleTimed(deskewConstantMotion(finite, finite_dt, period_s, motion), finite_dt,
-                                              leaf_m, min_range_m, max_range_m);
+                                              leaf_m, min_range_m, max_range_m, face_merge_m);
   const ConstantMotionInSweep m(period_s, motion);
   PreparedSweep out;
   out.scan.reserve(cells.size());

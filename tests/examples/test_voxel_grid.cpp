@@ -111,3 +111,92 @@ TEST_CASE("voxel-grid down-sampling with times: the same cells, each with its po
   CHECK_THROWS_WITH(vmpp_examples::voxelGridDownsampleTimed(pts, times, leaf, min_r, max_r),
                     Catch::Contains("point times"));
 }
+
+namespace {
+/// Mean signed distance, in units of the noise, of the down-sampled centroids from a level plane of
+/// 2 cm noise lying d_sigma above a face of 0.3 m cells (50 planes of 4000 points, fixed seeds).
+double meanOffsetSigma(double d_sigma, double face_merge_m) {
+  const double leaf = 0.3, sigma = 0.02, z0 = 3 * leaf + d_sigma * sigma;
+  double sum = 0;
+  std::size_t n = 0;
+  for (int trial = 0; trial < 50; ++trial) {
+    auto rng = vmpp_test::makeRng(1000 + trial);
+    std::normal_distribution<double> noise(0.0, sigma);
+    std::vector<Eigen::Vector3d> pts;
+    for (int i = 0; i < 4000; ++i)
+      pts.emplace_back(vmpp_test::uniform(rng, -1.5, 1.5), vmpp_test::uniform(rng, -1.5, 1.5), z0 + noise(rng));
+    for (const auto& c : vmpp_examples::voxelGridDownsample(pts, leaf, 0.0, 100.0, face_merge_m)) {
+      sum += c.z() - z0;
+      ++n;
+    }
+  }
+  return sum / double(n) / sigma;
+}
+}  // namespace
+
+TEST_CASE("voxel-grid face merge: a surface near a cell face is no longer biased towards the far cell",
+          "[examples][voxel_grid]") {
+  // Without the merge the centroids of the few points pushed across the face pull the set: the
+  // mean offsets are -0.31, -0.62 and -0.86 sigma at 0.5, 1 and 2 sigma (measured), where one
+  // centroid of ~40 points has a standard error of 0.16 sigma and the mean of 5000-10000 of them
+  // ~0.002 sigma.
+  for (const double d : {1.0, 2.0}) {
+    INFO("plane " << d << " sigma above the face");
+    CHECK(meanOffsetSigma(d, 0.0) < -0.5);
+    CHECK(std::abs(meanOffsetSigma(d, 0.06)) < 0.02);
+  }
+  // At 0.5 sigma the split is nearly even (69 / 31 %): the few cells on the far side hold under
+  // half of their neighbours' points less often, and not all merge; what is left is measured -0.13.
+  CHECK(meanOffsetSigma(0.5, 0.0) < -0.25);
+  CHECK(std::abs(meanOffsetSigma(0.5, 0.06)) < 0.5 * std::abs(meanOffsetSigma(0.5, 0.0)));
+  // On the face itself the two halves are symmetric: unbiased either way.
+  CHECK(std::abs(meanOffsetSigma(0.0, 0.0)) < 0.02);
+  CHECK(std::abs(meanOffsetSigma(0.0, 0.06)) < 0.02);
+}
+
+TEST_CASE("voxel-grid face merge: which cells merge, and what a merged cell holds", "[examples][voxel_grid]") {
+  using V = Eigen::Vector3d;
+  const double leaf = 0.3, margin = 0.06;
+  std::vector<V> pts;
+  // Cell (0,0,0) holds 6 points 2 cm below its top face at z = 0.3, cell (0,0,1) 2 points 1 cm
+  // above it: one surface split by the face. They merge into the centroid of all 8.
+  for (int i = 0; i < 6; ++i) pts.emplace_back(0.05 + 0.02 * i, 0.15, 0.28);
+  pts.emplace_back(0.10, 0.12, 0.31);
+  pts.emplace_back(0.20, 0.18, 0.31);
+  // Cells (2,0,0) (6 points mid-cell) and (2,0,1) (2 points near the face): the larger centroid
+  // is not near the face, so they stay apart.
+  for (int i = 0; i < 6; ++i) pts.emplace_back(0.65 + 0.02 * i, 0.15, 0.15);
+  pts.emplace_back(0.70, 0.15, 0.31);
+  pts.emplace_back(0.75, 0.15, 0.31);
+  // Cells (4,0,0) and (4,0,1), one point each near their common face: too few to tell a surface,
+  // they stay apart.
+  pts.emplace_back(1.35, 0.15, 0.29);
+  pts.emplace_back(1.35, 0.15, 0.31);
+  std::vector<float> times(pts.size());
+  for (std::size_t i = 0; i < times.size(); ++i) times[i] = 0.01f * float(i);
+
+  const auto plain = vmpp_examples::voxelGridDownsample(pts, leaf, 0.0, 100.0);
+  CHECK(plain.size() == 6);
+  // 0 is the plain down-sampler, bit for bit.
+  CHECK(vmpp_examples::voxelGridDownsample(pts, leaf, 0.0, 100.0, 0.0) == plain);
+
+  const auto merged = vmpp_examples::voxelGridDownsampleTimed(pts, times, leaf, 0.0, 100.0, margin);
+  REQUIRE(merged.size() == 5);
+  V sum = V::Zero();
+  double t_sum = 0;
+  for (int i = 0; i < 8; ++i) sum += pts[std::size_t(i)], t_sum += double(times[std::size_t(i)]);
+  const auto first = std::find_if(merged.begin(), merged.end(), [](const auto& c) { return c.p.x() < 0.3; });
+  REQUIRE(first != merged.end());
+  CHECK((first->p - sum / 8).norm() < 1e-12);
+  CHECK(std::abs(first->t_s - t_sum / 8) < 1e-7);
+  for (const auto& c : merged)
+    if (c.p.x() > 0.3) CHECK(std::find(plain.begin(), plain.end(), c.p) != plain.end());  // the others as they were
+
+  // A margin above a quarter of the leaf is used as a quarter: a 0.1 m grid with 6 cm asked
+  // merges what 2.5 cm merges.
+  CHECK(vmpp_examples::voxelGridDownsample(pts, 0.1, 0.0, 100.0, 0.06) ==
+        vmpp_examples::voxelGridDownsample(pts, 0.1, 0.0, 100.0, 0.025));
+  CHECK_THROWS_WITH(vmpp_examples::voxelGridDownsample(pts, leaf, 0.0, 100.0, -0.01), Catch::Contains("face_merge_m"));
+  CHECK_THROWS_WITH(vmpp_examples::voxelGridDownsample(pts, leaf, 0.0, 100.0, std::nan("")),
+                    Catch::Contains("face_merge_m"));
+}
