@@ -80,7 +80,7 @@ endforeach()
 # vmpp_lo on the simulator, in memory (per-point times: each sweep's start and end poses solved with
 # its points), its defaults (change detection 5 among them), the first 10 s of the forest with the
 # spinning LiDAR: measured ATE 0.0036 m (0.0034 m with --deskew passes; 0.0038 m without change
-# detection); the bound is ATE < 0.01 m. Where vmpp_lo does not hold yet (the rosette): README.
+# detection; 0.0037 m since the down-sampler's face merge); the bound is ATE < 0.01 m. Where vmpp_lo does not hold yet (the rosette): README.
 add_test(NAME vmpp_lo_sim_forest COMMAND vmpp_lo --scene forest --duration 10)
 set_tests_properties(vmpp_lo_sim_forest PROPERTIES PASS_REGULAR_EXPRESSION "\"scans\": 100, \"ate_rmse_m\": 0\\.00")
 # The corridor's first 5 s (3 m wide: the 2 m coarse level once pulled a right pose 0.9 m off at the
@@ -100,10 +100,20 @@ set_tests_properties(vmpp_lo_sim_corridor PROPERTIES PASS_REGULAR_EXPRESSION
 # (LidarOdometrySettings::max_angular_acceleration_radps2) allows at 10 Hz. Measured again with the
 # prior-held test: ATE 0.0056 m, one scan unsure, and no scan with a direction the motion prior
 # holds (LidarOdometrySettings::unsure_points_over_prior_information), which the bound requires:
-# the spinning LiDAR sees the side walls and the floor through the turn.
+# the spinning LiDAR sees the side walls and the floor through the turn. With the down-sampler's
+# face merge (--downsample-merge, default 0.06 m): ATE 0.0050 m, one scan unsure, none prior-held.
 add_test(NAME vmpp_lo_sim_corridor_corner COMMAND vmpp_lo --scene corridor --duration 20)
 set_tests_properties(vmpp_lo_sim_corridor_corner PROPERTIES PASS_REGULAR_EXPRESSION
                      "\"scans\": 200, \"ate_rmse_m\": 0\\.(00|01[0-4])[0-9]*,.*\"unsure_scans\": [0-2],.*\"implausible_motion_scans\": 0, \"prior_held_scans\": 0,")
+# Localisation against a map of the ground truth (--map-at-reference: every scan aligned from the
+# constant-velocity prediction of the true poses, then inserted at its true pose), so that each
+# error is one scan's. The corridor's walls lie on faces of the 0.3 m down-sampling grid; without
+# the down-sampler's face merge each scan rolls ±0.2° towards level (median 0.186°, p95 0.349°
+# over the first 20 s), with it median 0.045°, p95 0.131° (measured). Bounds: median < 0.1°,
+# p95 < 0.2°, and the face merge reported on.
+add_test(NAME vmpp_lo_sim_corridor_map_at_reference COMMAND vmpp_lo --scene corridor --duration 20 --map-at-reference)
+set_tests_properties(vmpp_lo_sim_corridor_map_at_reference PROPERTIES PASS_REGULAR_EXPRESSION
+                     "\"downsample_merge_m\": 0\\.0600,.*\"map_at_reference\": true,.*\"scan_error_deg_median\": 0\\.0[0-9]*, \"scan_error_deg_p95\": 0\\.[01][0-9]*,")
 # The rosette's first 10 s in the forest, its map started from the sweeps of the first second
 # (--static-start 1; the scene stands still for 2 s): measured ATE 0.0110 m (0.0169 m without the
 # motion prior); without a static start and before trace admission and the motion prior 0.128 m,
@@ -147,7 +157,9 @@ set_tests_properties(vmpp_lo_sim_corridor_rosette PROPERTIES PASS_REGULAR_EXPRES
 # path, come back. Measured again at a2ef0c3 (the code since the figures above): ATE 0.130 m, 7
 # scans unsure (129, 300-303, 524, 543), one pose implausible, the slide at scan 300 (0.23 m off
 # the truth); at the corner no step leaves constant velocity by more than the test allows now
-# (530-532 and 544 were flagged), the error there staying near the slide's 0.3 m.
+# (530-532 and 544 were flagged), the error there staying near the slide's 0.3 m. With the
+# down-sampler's face merge (default since): ATE 0.1315 m, 9 scans unsure (129, 300-303, 543-545,
+# 832), 4 poses implausible: the slide at 300, and 543-545 at the corner (0.19-0.33 m off).
 add_test(NAME vmpp_lo_sim_dynamic COMMAND vmpp_lo --scene dynamic --duration 90)
 set_tests_properties(vmpp_lo_sim_dynamic PROPERTIES PASS_REGULAR_EXPRESSION
                      "\"scans\": 900, \"ate_rmse_m\": 0\\.(0|1)[0-9]*,.*\"implausible_motion_scans\": [1-9],.*\"change_detection\": 5,")
@@ -159,6 +171,9 @@ set_tests_properties(vmpp_lo_static_start_needs_times PROPERTIES FIXTURES_REQUIR
 add_test(NAME vmpp_lo_plot_needs_poses COMMAND ${CMAKE_COMMAND} "-DCMD=$<TARGET_FILE:vmpp_lo>;--kitti;${_bad}/no_poses;--plot;${_bad}/x.png"
                                           "-DEXPECT=--plot needs reference poses: give --poses, or put poses.txt in" -P ${CMAKE_CURRENT_SOURCE_DIR}/cmake/expect_failure.cmake)
 set_tests_properties(vmpp_lo_plot_needs_poses PROPERTIES FIXTURES_REQUIRED bad_kitti)
+add_test(NAME vmpp_lo_map_at_reference_needs_poses COMMAND ${CMAKE_COMMAND} "-DCMD=$<TARGET_FILE:vmpp_lo>;--kitti;${_bad}/no_poses;--map-at-reference"
+                                          "-DEXPECT=--map-at-reference needs reference poses: give --poses, or put poses.txt in" -P ${CMAKE_CURRENT_SOURCE_DIR}/cmake/expect_failure.cmake)
+set_tests_properties(vmpp_lo_map_at_reference_needs_poses PROPERTIES FIXTURES_REQUIRED bad_kitti)
 set(_plot "${CMAKE_CURRENT_BINARY_DIR}/vmpp_lo_plot")
 add_test(NAME vmpp_lo_plot COMMAND ${CMAKE_COMMAND} -DCMD=$<TARGET_FILE:vmpp_lo> -DDIR=${_plot}
                                    -P ${CMAKE_CURRENT_SOURCE_DIR}/cmake/check_lo_plot.cmake)

@@ -43,11 +43,11 @@ int main(int argc, char** argv) {
   double duration_s = 0, static_start_s = 0;
   int deskew_passes = 2;
   std::string deskew_mode = "continuous";
-  double leaf_m = 0.3, first_leaf_m = 0.1, min_range_m = 0.5, max_range_m = 80.0;
+  double leaf_m = 0.3, first_leaf_m = 0.1, min_range_m = 0.5, max_range_m = 80.0, merge_m = -1.0;
   vmpp_examples::LidarOdometrySettings lo;
   auto& map_settings = lo.map;
   auto& align = lo.align;
-  bool no_merging = false, verbose = false, single_resolution = false;
+  bool no_merging = false, verbose = false, single_resolution = false, map_at_reference = false;
   auto* kitti_opt = app.add_option("--kitti", kitti_dir, "folder with velodyne/*.bin (and optionally poses.txt, times.txt)");
   app.add_option("--poses", poses_path, "reference poses (KITTI format) for ATE/RPE; default DIR/poses.txt if present")
       ->needs(kitti_opt);
@@ -99,6 +99,11 @@ int main(int argc, char** argv) {
                  "voxel-grid leaf for the first scan, m: it starts the map alone, so it is inserted finer than "
                  "--downsample for the second scan to find planes")
       ->check(CLI::PositiveNumber);
+  app.add_option("--downsample-merge", merge_m,
+                 "down-sampling: two face-neighbour cells whose centroids both lie this close to their common face "
+                 "become one (a surface near a face is split by its noise; 0: off), m; default 0.06 (3 sigma of the "
+                 "2 cm range noise), 0 with trace admission")
+      ->check(CLI::NonNegativeNumber);
   app.add_option("--min-range", min_range_m, "drop returns closer than this, m")->check(CLI::NonNegativeNumber);
   app.add_option("--max-range", max_range_m, "drop returns farther than this, m")->check(CLI::PositiveNumber);
   app.add_option("--voxel-size", map_settings.voxel_size_m, "map voxel size, m")->check(CLI::PositiveNumber);
@@ -110,6 +115,10 @@ int main(int argc, char** argv) {
   app.add_flag("--single-resolution", single_resolution, "align against the fine map only (no coarse levels)");
   app.add_option("--coarse-stride", lo.coarse_stride, "coarse levels use every n-th point")->check(CLI::PositiveNumber);
   app.add_option("--coarse-iterations", lo.coarse_iterations, "iteration limit at each coarse level")->check(CLI::PositiveNumber);
+  app.add_option("--points-to-first-fit", map_settings.points_to_first_fit,
+                 "points a voxel collects before its first plane fit (VoxelMapSettings::points_to_first_fit)")
+      ->check(CLI::Range(3u, 1000u))
+      ->capture_default_str();
   app.add_option("--planarity-ratio", map_settings.fit.planarity_min_mid_to_min_ratio,
                  "a voxel's points are planar only when lambda_mid >= this times lambda_min (0: off)")
       ->check(CLI::NonNegativeNumber);
@@ -160,6 +169,10 @@ int main(int argc, char** argv) {
                  "auto: on for the simulator's rosette, off otherwise")
       ->check(CLI::IsMember({"auto", "on", "off"}))
       ->capture_default_str();
+  app.add_flag("--map-at-reference", map_at_reference,
+               "localisation against a map of the reference: each scan is aligned as usual from the constant-velocity "
+               "prediction, then inserted at its reference pose (de-skewed by the reference motion), so that every "
+               "error is one scan's against an exact map; reports the scan errors (needs reference poses)");
   app.add_flag("--verbose", verbose, "one diagnostic line per scan on stderr");
   CLI11_PARSE(app, argc, argv);
   if (kitti_dir.empty() && scene.empty()) {
@@ -191,11 +204,16 @@ int main(int argc, char** argv) {
     if (!sim && seq.poses.empty() && (!plot_path.empty() || !reference_out_path.empty()))
       throw std::invalid_argument(std::string(plot_path.empty() ? "--reference-out" : "--plot") +
                                   " needs reference poses: give --poses, or put poses.txt in " + kitti_dir);
+    if (!sim && seq.poses.empty() && map_at_reference)
+      throw std::invalid_argument("--map-at-reference needs reference poses: give --poses, or put poses.txt in " + kitti_dir);
     if (single_resolution) lo.coarse_voxels_m.clear();
     // The scan pattern: a single trace (the rosette) needs a second trace through a voxel before
     // the voxel's points define a plane (LidarOdometrySettings::trace_admission).
     lo.trace_admission =
         trace_admission == "on" || (trace_admission == "auto" && sim && ss.lidar == vmpp_sim::LidarType::kRosette);
+    // The down-sampler's face merge (voxelGridDownsample): on by default, but for a single-trace
+    // pattern, whose cells hold a point or two (measured worse on the rosette forest; README).
+    if (merge_m < 0) merge_m = lo.trace_admission ? 0.0 : 0.06;
     // The scan period of the motion plausibility test: given, or what the data says.
     if (scan_period_s > 0) {
       lo.scan_period_s = scan_period_s;
@@ -214,6 +232,9 @@ int main(int argc, char** argv) {
     std::vector<Eigen::Isometry3d> est, ref = seq.poses;
     std::vector<double> times = seq.times, ms_scan, ms_load, ms_down, ms_register, ms_align, ms_insert;
     std::size_t unsure = 0, retried = 0, implausible = 0, prior_held = 0, static_scans = 0, reopened = 0, restarted = 0;
+    // --map-at-reference: each scan's error against the reference (translation m, rotation deg).
+    std::vector<double> scan_error_m, scan_error_deg;
+    std::size_t bad_scans = 0;
     Eigen::Isometry3d T_first_lidar = Eigen::Isometry3d::Identity();  // simulated: the world is the first sweep's end
     // Error of the estimate T of scan i against the reference, both taken relative to their first pose.
     const auto errorAgainstReference = [&](std::size_t i, const Eigen::Isometry3d& T) -> Eigen::Isometry3d {
@@ -245,8 +266,8 @@ int main(int argc, char** argv) {
         const auto t_prep = Clock::now();
         const auto pts = motion ? vmpp_examples::voxelGridDownsample(
                                       vmpp_examples::deskewConstantMotion(raw, dt_s, period_s, *motion), leaf,
-                                      min_range_m, max_range_m)
-                                : vmpp_examples::voxelGridDownsample(raw, leaf, min_range_m, max_range_m);
+                                      min_range_m, max_range_m, merge_m)
+                                : vmpp_examples::voxelGridDownsample(raw, leaf, min_range_m, max_range_m, merge_m);
         ms_down.back() += msSince(t_prep);
         return std::vector<Eigen::Vector3d>(pts.begin(), pts.end());
       };
@@ -264,7 +285,7 @@ int main(int argc, char** argv) {
         // Down-sampled on the de-skewed sweep, each cell with its mean time and its body point at
         // that time.
         const auto t_prep = Clock::now();
-        auto prepared = vmpp_examples::prepareSweep(raw, dt_s, period_s, motion, leaf, min_range_m, max_range_m);
+        auto prepared = vmpp_examples::prepareSweep(raw, dt_s, period_s, motion, leaf, min_range_m, max_range_m, merge_m);
         scan = std::move(prepared.scan);
         sweep = std::move(prepared.sweep);
         ms_down.back() += msSince(t_prep);
@@ -299,9 +320,44 @@ int main(int argc, char** argv) {
         ms_prepare_in_register += ms_down.back() - before;
         r = odom.align(scan, r.T_world_body);
       }
-      // With the continuous de-skew, scan[j] is sweep[j] in the end frame (prepareSweep's scan, or
-      // alignSweep's scan_end): the sweep's times can decide which voxels a second trace has crossed.
-      r = continuous ? odom.insertSweep(scan, sweep, r) : odom.insert(scan, r);
+      if (map_at_reference) {
+        // The scan goes in at its reference pose (in the estimate's world, the first scan's frame),
+        // exactly known, de-skewed by the reference motion; the estimate is only measured.
+        const Eigen::Isometry3d T_ref = ref.front().inverse() * ref[i];
+        if (i > 0) {
+          const Eigen::Isometry3d E = T_ref.inverse() * r.T_world_body;
+          scan_error_m.push_back(E.translation().norm());
+          scan_error_deg.push_back(Eigen::AngleAxisd(E.linear()).angle() * 57.29577951308232);
+          bad_scans += scan_error_m.back() > 0.05 || scan_error_deg.back() > 1.0 ? 1 : 0;
+        }
+        if (deskew && i > 0) {
+          const Eigen::Isometry3d true_motion = ref[i - 1].inverse() * ref[i];
+          if (continuous) {
+            auto prepared =
+                vmpp_examples::prepareSweep(raw, dt_s, period_s, true_motion, leaf, min_range_m, max_range_m, merge_m);
+            scan = std::move(prepared.scan);
+            sweep = std::move(prepared.sweep);
+          } else {
+            scan = prepare(&true_motion);
+          }
+        }
+        vmpp_examples::ScanResult exact = r;  // the inlier fraction stays the alignment's (retry rule)
+        exact.T_world_body = T_ref;
+        exact.covariance.setZero();
+        exact.implausible_motion = exact.unsure_fit = exact.unsure = false;  // lastMotion: the reference's
+        const vmpp_examples::ScanResult inserted =
+            continuous ? odom.insertSweep(scan, sweep, exact) : odom.insert(scan, exact);
+        r.ms_insert = inserted.ms_insert;
+        r.reopened_voxels = inserted.reopened_voxels;
+        r.restarted_voxels = inserted.restarted_voxels;
+        r.admitted_points = inserted.admitted_points;
+        r.admitted_waiting_points = inserted.admitted_waiting_points;
+        r.waiting_points = inserted.waiting_points;
+      } else {
+        // With the continuous de-skew, scan[j] is sweep[j] in the end frame (prepareSweep's scan, or
+        // alignSweep's scan_end): the sweep's times can decide which voxels a second trace has crossed.
+        r = continuous ? odom.insertSweep(scan, sweep, r) : odom.insert(scan, r);
+      }
       ms_register.push_back(msSince(t0) - ms_prepare_in_register);
       ms_insert.push_back(r.ms_insert);
       ms_align.push_back(ms_register.back() - r.ms_insert);
@@ -374,8 +430,17 @@ int main(int argc, char** argv) {
        << ", \"prior_angular_acceleration_radps2\": " << lo.prior_angular_acceleration_radps2
        << ", \"shared_plane_errors\": " << (lo.align.shared_plane_errors ? "true" : "false")
        << ", \"trace_admission\": " << (lo.trace_admission ? "true" : "false") << ", \"waiting_points\": " << odom.waitingPoints()
+       << ", \"downsample_merge_m\": " << merge_m
        << ", \"static_scans\": " << static_scans << ", \"threads\": " << lo.threads << ", \"change_detection\": " << map_settings.change_hits
        << ", \"reopened_voxels\": " << reopened << ", \"restarted_voxels\": " << restarted << ", \"merging\": " << (no_merging ? "false" : "true") << ", \"assign_by_projection\": " << (map_settings.assign_by_projection ? "true" : "false") << ", \"fusion\": \"" << fusion << "\"";
+    if (map_at_reference && !scan_error_m.empty())
+      js << ", \"map_at_reference\": true, \"scan_error_m_median\": " << percentile(scan_error_m, 0.5)
+         << ", \"scan_error_m_p95\": " << percentile(scan_error_m, 0.95)
+         << ", \"scan_error_m_max\": " << *std::max_element(scan_error_m.begin(), scan_error_m.end())
+         << ", \"scan_error_deg_median\": " << percentile(scan_error_deg, 0.5)
+         << ", \"scan_error_deg_p95\": " << percentile(scan_error_deg, 0.95)
+         << ", \"scan_error_deg_max\": " << *std::max_element(scan_error_deg.begin(), scan_error_deg.end())
+         << ", \"bad_scans\": " << bad_scans;
     if (sim) js << ", \"scene\": \"" << scene << "\", \"lidar\": \"" << lidar << "\", \"deskew\": \"" << deskew_mode << "\", \"deskew_passes\": " << deskew_passes;
     js << "}";
     if (!summary_path.empty()) {
