@@ -2,8 +2,9 @@
 // alignment of the source through the residual API, started from the reference transform displaced
 // by 5–20 cm and 0.5–2° in six directions.
 //
-// Measured: every perturbed start converges to the same pose, 1.08 cm and 0.23° from the reference;
-// the coarse-to-fine front end from the identity ends 1.30 cm and 0.16° from it. The translation
+// Measured: every perturbed start converges to the same pose, 1.17 cm and 0.23° from the reference;
+// the coarse-to-fine front end from the identity ends 1.33 cm and 0.19° from it (1.08 cm / 0.23°
+// and 1.30 cm / 0.16° when first measured, before later changes to the front end). The translation
 // meets issue 4's < 2 cm; the rotation is not within its 0.1°, and neither are independent
 // registrations of this pair (nanoflann ICP 0.18–0.23°, point-to-plane ICP 0.20°, GICP 0.17–0.45°
 // depending on the grid), so the tests assert the translation and report the rotation. The offset
