@@ -30,6 +30,10 @@ struct Fixture {
   std::unique_ptr<vmpp::PointToPlaneMatcher<double>> matcher;
   vmpp::PointNoiseModeld noise;
   vmpp_examples::PreparedSweep sweep;
+  std::vector<Eigen::Vector3f> raw;  // the sweep as simulated, with its point times
+  std::vector<float> dt_s;
+  double period_s = 0.1;
+  Eigen::Isometry3d last_motion = Eigen::Isometry3d::Identity();
   Eigen::Isometry3d T_begin = Eigen::Isometry3d::Identity(), T_start_end = Eigen::Isometry3d::Identity();
   Eigen::Matrix<double, 6, 6> cov_begin = Eigen::Matrix<double, 6, 6>::Zero();
   vmpp_examples::AlignSettings settings;
@@ -58,6 +62,10 @@ const Fixture& fixture() {
     const double period = s.t_end - s.t_start;
     const Eigen::Isometry3d last_motion = truth(s.t_start - period).inverse() * truth(s.t_start);
     x.sweep = vmpp_examples::prepareSweep(s.points_lidar, s.dt_s, period, last_motion, 0.3, 0.5, 80.0);
+    x.raw = s.points_lidar;
+    x.dt_s = s.dt_s;
+    x.period_s = period;
+    x.last_motion = last_motion;
     x.T_begin = truth(s.t_start);
     // Both start from the true end pose moved by 3 cm and 0.5°, as after a rough prediction.
     x.T_start_end = truth(s.t_end) * Eigen::Translation3d(0.02, -0.02, 0.01) *
@@ -146,6 +154,22 @@ void BM_PriorHeldTest(benchmark::State& state) {
   }
 }
 BENCHMARK(BM_PriorHeldTest)->ArgName("sweep")->Arg(0)->Arg(1)->Unit(benchmark::kMicrosecond);
+
+// Preparing the sweep as vmpp_lo does (de-skew by the last motion, 0.3 m voxel grid with mean
+// times), without (Arg 0) and with the down-sampler's face merge at 60 mm (Arg 60, vmpp_lo's
+// default for a spinning LiDAR): the merge's pass over the cells against the whole preparation.
+void BM_PrepareSweep(benchmark::State& state) {
+  const Fixture& f = fixture();
+  const double merge_m = double(state.range(0)) / 1000.0;
+  std::size_t points = 0;
+  for (auto _ : state) {
+    const auto prepared = vmpp_examples::prepareSweep(f.raw, f.dt_s, f.period_s, f.last_motion, 0.3, 0.5, 80.0, merge_m);
+    points = prepared.scan.size();
+    benchmark::DoNotOptimize(prepared.scan.data());
+  }
+  state.counters["points_out"] = double(points);
+}
+BENCHMARK(BM_PrepareSweep)->ArgName("merge_mm")->Arg(0)->Arg(60)->Unit(benchmark::kMillisecond);
 
 }  // namespace
 
