@@ -28,6 +28,8 @@ struct LioSettings {
   /// The LiDAR's pose in the IMU (body) frame.
   Eigen::Isometry3d T_body_lidar = Eigen::Isometry3d::Identity();
   double downsample_leaf_m = 0.3;
+  /// The down-sampler's face merge, m (voxelGridDownsample's face_merge_m; 0: off).
+  double downsample_merge_m = 0.0;
   double min_range_m = 0.5, max_range_m = 100.0;
   int max_iterations = 5;
   double huber_k = 1.5;
@@ -45,6 +47,8 @@ struct LioSettings {
     map.validate();
     imu.validate();
     if (!(downsample_leaf_m > 0)) throw std::invalid_argument("LioSettings::downsample_leaf_m must be > 0");
+    if (!(downsample_merge_m >= 0) || !std::isfinite(downsample_merge_m))
+      throw std::invalid_argument("LioSettings::downsample_merge_m must be finite and >= 0");
     if (max_iterations < 1) throw std::invalid_argument("LioSettings::max_iterations must be >= 1");
     if (!(init_static_s > 0)) throw std::invalid_argument("LioSettings::init_static_s must be > 0");
     if (!T_body_lidar.matrix().allFinite()) throw std::invalid_argument("LioSettings::T_body_lidar must be finite");
@@ -102,7 +106,7 @@ class LidarInertialOdometry {
 
   std::vector<Eigen::Vector3d> downsampleBody(const std::vector<Eigen::Vector3d>& pts) const {
     // Range limits apply in the LiDAR frame; the body-frame offset is small, use the body origin.
-    return voxelGridDownsample(pts, s_.downsample_leaf_m, s_.min_range_m, s_.max_range_m);
+    return voxelGridDownsample(pts, s_.downsample_leaf_m, s_.min_range_m, s_.max_range_m, s_.downsample_merge_m);
   }
 
   void initialise();

@@ -59,6 +59,11 @@ int main(int argc, char** argv) {
   app.add_flag("--no-plot", no_plot, "do not make the PNG");
   app.add_option("--voxel-size", lio.map.voxel_size_m, "map voxel size, m")->check(CLI::PositiveNumber);
   app.add_option("--downsample", lio.downsample_leaf_m, "voxel-grid leaf for each scan, m")->check(CLI::PositiveNumber);
+  app.add_option("--downsample-merge", lio.downsample_merge_m,
+                 "down-sampling: two face-neighbour cells whose centroids both lie this close to their common face "
+                 "become one (a surface near a face is split by its noise; 0: off), m")
+      ->check(CLI::NonNegativeNumber)
+      ->capture_default_str();
   app.add_option("--iterations", lio.max_iterations, "IESKF iterations per scan")->check(CLI::PositiveNumber);
   app.add_flag("--no-merging", no_merging, "keep every voxel's plane (no fathers)");
   app.add_option("--assign-by-projection", lio.map.assign_by_projection,
