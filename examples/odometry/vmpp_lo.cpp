@@ -281,17 +281,21 @@ int main(int argc, char** argv) {
       Eigen::Isometry3d motion = odom.lastMotion();
       std::vector<Eigen::Vector3d> scan;
       std::vector<vmpp_examples::SweepPoint> sweep;
-      if (continuous) {
-        // Down-sampled on the de-skewed sweep, each cell with its mean time and its body point at
-        // that time.
-        const auto t_prep = Clock::now();
-        auto prepared = vmpp_examples::prepareSweep(raw, dt_s, period_s, motion, leaf, min_range_m, max_range_m, merge_m);
-        scan = std::move(prepared.scan);
-        sweep = std::move(prepared.sweep);
-        ms_down.back() += msSince(t_prep);
-      } else {
-        scan = prepare(deskew ? &motion : nullptr);
-      }
+      // The scan de-skewed by motion m (with per-point times), into scan (and sweep).
+      const auto prepareBy = [&](const Eigen::Isometry3d& m) {
+        if (continuous) {
+          // Down-sampled on the de-skewed sweep, each cell with its mean time and its body point at
+          // that time.
+          const auto t_prep = Clock::now();
+          auto prepared = vmpp_examples::prepareSweep(raw, dt_s, period_s, m, leaf, min_range_m, max_range_m, merge_m);
+          scan = std::move(prepared.scan);
+          sweep = std::move(prepared.sweep);
+          ms_down.back() += msSince(t_prep);
+        } else {
+          scan = prepare(deskew ? &m : nullptr);
+        }
+      };
+      prepareBy(motion);
 
       t0 = Clock::now();
       double ms_prepare_in_register = 0;
@@ -330,17 +334,7 @@ int main(int argc, char** argv) {
           scan_error_deg.push_back(Eigen::AngleAxisd(E.linear()).angle() * 57.29577951308232);
           bad_scans += scan_error_m.back() > 0.05 || scan_error_deg.back() > 1.0 ? 1 : 0;
         }
-        if (deskew && i > 0) {
-          const Eigen::Isometry3d true_motion = ref[i - 1].inverse() * ref[i];
-          if (continuous) {
-            auto prepared =
-                vmpp_examples::prepareSweep(raw, dt_s, period_s, true_motion, leaf, min_range_m, max_range_m, merge_m);
-            scan = std::move(prepared.scan);
-            sweep = std::move(prepared.sweep);
-          } else {
-            scan = prepare(&true_motion);
-          }
-        }
+        if (deskew && i > 0) prepareBy(ref[i - 1].inverse() * ref[i]);
         vmpp_examples::ScanResult exact = r;  // the inlier fraction stays the alignment's (retry rule)
         exact.T_world_body = T_ref;
         exact.covariance.setZero();

@@ -147,8 +147,9 @@ TEST_CASE("voxel-grid face merge: a surface near a cell face is no longer biased
   }
   // At 0.5 sigma the split is nearly even (69 / 31 %): the few cells on the far side hold under
   // half of their neighbours' points less often, and not all merge; what is left is measured -0.13.
-  CHECK(meanOffsetSigma(0.5, 0.0) < -0.25);
-  CHECK(std::abs(meanOffsetSigma(0.5, 0.06)) < 0.5 * std::abs(meanOffsetSigma(0.5, 0.0)));
+  const double near_even = meanOffsetSigma(0.5, 0.0);
+  CHECK(near_even < -0.25);
+  CHECK(std::abs(meanOffsetSigma(0.5, 0.06)) < 0.5 * std::abs(near_even));
   // On the face itself the two halves are symmetric: unbiased either way.
   CHECK(std::abs(meanOffsetSigma(0.0, 0.0)) < 0.02);
   CHECK(std::abs(meanOffsetSigma(0.0, 0.06)) < 0.02);
