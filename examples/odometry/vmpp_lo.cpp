@@ -82,6 +82,10 @@ int main(int argc, char** argv) {
                  "a scan is unsure where in some direction the points tell less of the pose than this many times the "
                  "motion prior does (0: off)")
       ->check(CLI::NonNegativeNumber);
+  app.add_option("--retry-inlier-ratio", lo.retry_inlier_ratio,
+                 "re-initialise a scan from two further starts when its inlier fraction is below this fraction of the "
+                 "median so far (0: never)")
+      ->check(CLI::NonNegativeNumber);
   app.add_option("--static-start", static_start_s,
                  "the sensor stands still for this many seconds from the first scan: those scans go into the map at "
                  "the first pose, unaligned (needs scan times: --scene, or DIR/times.txt)")
