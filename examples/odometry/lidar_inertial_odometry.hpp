@@ -22,14 +22,34 @@
 
 namespace vmpp_examples {
 
+/// The map settings LioSettings starts from: the library's defaults with change detection on
+/// (VoxelMapSettings::change_hits = 5), as for LidarOdometry. With the down-sampler's face merge
+/// (LioSettings::downsample_merge_m) it is what tracks the simulator's `dynamic` scene, whose panels
+/// close in front of the walls during the first lap: ATE 0.0027–0.0040 m over three seeds, against
+/// 0.013–0.019 m with the paper's map and plain centroids, and 0.10–0.16 m with the paper's map and
+/// the merge (README, "Change detection and the face merge in vmpp_lio"). change_hits = 0 gives
+/// the paper's map.
+inline vmpp::VoxelMapSettings<double> lioMapSettings() {
+  vmpp::VoxelMapSettings<double> s;
+  s.change_hits = 5;
+  return s;
+}
+
 struct LioSettings {
-  vmpp::VoxelMapSettings<double> map;
+  vmpp::VoxelMapSettings<double> map = lioMapSettings();
   ImuNoise imu;
   /// The LiDAR's pose in the IMU (body) frame.
   Eigen::Isometry3d T_body_lidar = Eigen::Isometry3d::Identity();
   double downsample_leaf_m = 0.3;
-  /// The down-sampler's face merge, m (voxelGridDownsample's face_merge_m; 0: off).
-  double downsample_merge_m = 0.0;
+  /// The down-sampler's face merge, m (voxelGridDownsample's face_merge_m; 0: off): two face
+  /// neighbours whose centroids both lie this close to their common face become one, so that a
+  /// surface on a face of the down-sampling grid is not split by its noise into two biased
+  /// centroids. 6 cm is 3σ of a 2 cm range noise. With change detection (lioMapSettings), over
+  /// three seeds of each simulated scene, it brings the ATE from 0.0039–0.0056 to 0.0028–0.0030 m
+  /// on the spinning corridor and leaves the street where it was; on the rosette it helps the
+  /// corridor and costs the street about a fifth (README, "Change detection and the face merge
+  /// in vmpp_lio").
+  double downsample_merge_m = 0.06;
   double min_range_m = 0.5, max_range_m = 100.0;
   int max_iterations = 5;
   double huber_k = 1.5;

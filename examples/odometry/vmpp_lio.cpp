@@ -61,7 +61,8 @@ int main(int argc, char** argv) {
   app.add_option("--downsample", lio.downsample_leaf_m, "voxel-grid leaf for each scan, m")->check(CLI::PositiveNumber);
   app.add_option("--downsample-merge", lio.downsample_merge_m,
                  "down-sampling: two face-neighbour cells whose centroids both lie this close to their common face "
-                 "become one (a surface near a face is split by its noise; 0: off), m")
+                 "become one (a surface near a face is split by its noise; 0: off), m; 0.06 is 3 sigma of the 2 cm "
+                 "range noise")
       ->check(CLI::NonNegativeNumber)
       ->capture_default_str();
   app.add_option("--iterations", lio.max_iterations, "IESKF iterations per scan")->check(CLI::PositiveNumber);
@@ -71,7 +72,8 @@ int main(int argc, char** argv) {
                  "(VoxelMapSettings::assign_by_projection)")
       ->capture_default_str();
   app.add_option("--change-detection", lio.map.change_hits,
-                 "re-open converged voxels contradicted by this many points from one side (0: off)");
+                 "re-open converged voxels contradicted by this many points from one side (0: off, the paper's map)")
+      ->capture_default_str();
   app.add_option("--max-voxels", lio.map.max_voxels, "memory bound: most voxels the map keeps (0: unbounded)");
   app.add_option("--fusion", fusion, "father fusion: exact, information or trace")
       ->check(CLI::IsMember({"exact", "information", "trace"}));
@@ -166,7 +168,8 @@ int main(int argc, char** argv) {
        << ", \"ms_simulate_median\": " << percentile(ms_sim, 0.5) << ", \"peak_rss_mb\": " << double(ru.ru_maxrss) / 1024.0
        << ", \"fathers\": " << st.fathers << ", \"planar_voxels\": " << st.planar_voxels << ", \"unsure_scans\": " << unsure << ", \"reopened_voxels\": " << reopened << ", \"restarted_voxels\": " << restarted
        << ", \"scene\": \"" << (kitti_dir.empty() ? scene : std::string("kitti")) << "\", \"lidar\": \"" << lidar
-       << "\", \"change_detection\": " << lio.map.change_hits << ", \"merging\": " << (no_merging ? "false" : "true") << ", \"assign_by_projection\": " << (lio.map.assign_by_projection ? "true" : "false") << ", \"fusion\": \"" << fusion << "\"}";
+       << "\", \"change_detection\": " << lio.map.change_hits << ", \"downsample_merge_m\": " << lio.downsample_merge_m
+       << ", \"merging\": " << (no_merging ? "false" : "true") << ", \"assign_by_projection\": " << (lio.map.assign_by_projection ? "true" : "false") << ", \"fusion\": \"" << fusion << "\"}";
     if (!summary_path.empty()) {
       std::ofstream sf(summary_path);
       sf << js.str() << '\n';
