@@ -167,7 +167,8 @@ int main(int argc, char** argv) {
     js << ", \"ms_per_scan_median\": " << percentile(ms_scan, 0.5) << ", \"ms_per_scan_p95\": " << percentile(ms_scan, 0.95)
        << ", \"ms_simulate_median\": " << percentile(ms_sim, 0.5) << ", \"peak_rss_mb\": " << double(ru.ru_maxrss) / 1024.0
        << ", \"fathers\": " << st.fathers << ", \"planar_voxels\": " << st.planar_voxels << ", \"unsure_scans\": " << unsure << ", \"reopened_voxels\": " << reopened << ", \"restarted_voxels\": " << restarted
-       << ", \"scene\": \"" << (kitti_dir.empty() ? scene : std::string("kitti")) << "\", \"lidar\": \"" << lidar
+       << ", \"scene\": \"" << (kitti_dir.empty() ? scene : std::string("kitti")) << "\", \"lidar\": \""
+       << (kitti_dir.empty() ? lidar : std::string("unknown"))
        << "\", \"change_detection\": " << lio.map.change_hits << ", \"downsample_merge_m\": " << lio.downsample_merge_m
        << ", \"merging\": " << (no_merging ? "false" : "true") << ", \"assign_by_projection\": " << (lio.map.assign_by_projection ? "true" : "false") << ", \"fusion\": \"" << fusion << "\"}";
     if (!summary_path.empty()) {
