@@ -333,7 +333,7 @@ int main(int argc, char** argv) {
         // exactly known, de-skewed by the reference motion; the estimate is only measured.
         const Eigen::Isometry3d T_ref = ref.front().inverse() * ref[i];
         if (i > 0) {
-          const Eigen::Isometry3d E = T_ref.inverse() * r.T_world_body;
+          const Eigen::Isometry3d E = errorAgainstReference(i, r.T_world_body);
           scan_error_m.push_back(E.translation().norm());
           scan_error_deg.push_back(Eigen::AngleAxisd(E.linear()).angle() * 57.29577951308232);
           bad_scans += scan_error_m.back() > 0.05 || scan_error_deg.back() > 1.0 ? 1 : 0;
