@@ -37,6 +37,15 @@ struct AlignSettings {
   /// (shared_plane_covariance.hpp: H⁻¹ M H⁻¹); false gives H⁻¹, which takes each residual's plane
   /// error as its own and is too small where many points match few planes.
   bool shared_plane_errors = true;
+  /// alignSweepToMap only (alignToMap ignores them): how far the true motion may depart from the
+  /// sweep's constant-rate interpolation T(s), 1σ at the middle of the sweep (rad, m). A constant
+  /// acceleration u through the sweep departs from the chord between its ends by 4·s(1 − s)·u·T²/8
+  /// at s, with perturbation R(s)·Exp(δθ), t(s) + δt; the interpolation cannot follow it. With these
+  /// above 0, the end pose's covariance counts that departure as a consider parameter (Schmidt):
+  /// + K Σ_u Kᵀ, K = H⁻¹ Σᵢ wᵢ Jᵢᵀ Gᵢ, Gᵢ = 4sᵢ(1 − sᵢ)·∂hᵢ/∂(δθ, δt) at sᵢ, Σ_u = diag(σ_rot², σ_trans²).
+  /// The estimate itself is unchanged. 0 (default): the interpolation is taken as exact.
+  double sweep_model_rotation_sigma_rad = 0.0;
+  double sweep_model_translation_sigma_m = 0.0;
 };
 
 /// matchAll, on `threads` threads when more than one (same residuals in the same order). The

@@ -60,9 +60,13 @@ ScanResult LidarOdometry::alignSweep(const std::vector<SweepPoint>& sweep, const
   // points (the simulated scenes' first 20 s, both LiDARs), so it is flagged (below 10⁻⁴ of the
   // largest) only where the points give more than 2.5·10⁷.
   const PosePrior prior = motionPrior(prior_center_, prior_widen_);
+  AlignSettings a = fineSettings(1.0);
+  const double T2_8 = s_.scan_period_s * s_.scan_period_s / 8.0;  // 4s(1 − s)·u·T²/8 at s = ½
+  a.sweep_model_rotation_sigma_rad = s_.sweep_angular_acceleration_radps2 * T2_8;
+  a.sweep_model_translation_sigma_m = s_.sweep_acceleration_mps2 * T2_8;
   const SweepAlignResult res =
       alignSweepToMap(*fine_matcher_, sweep, noise_, SweepMotion(poses_.back(), rigid.T_world_body), poses_.back(),
-                      cov_begin, fineSettings(1.0), residuals_, rotations_, scan_end,
+                      cov_begin, a, residuals_, rotations_, scan_end,
                       hasMotionPrior() ? &prior : nullptr);
   ScanResult out = rigid;
   out.T_world_body = res.end.T_world_body;

@@ -156,6 +156,17 @@ struct LidarOdometrySettings {
   /// accuracy on the street and the forest.
   double continuity_rotation_sigma_rad = 0.0003;
   double continuity_translation_sigma_m = 0.001;
+  /// alignSweep(): the accelerations (1σ; rad/s², m/s²) the platform may have within one sweep,
+  /// which the sweep's constant-rate interpolation does not follow: vibration, a bobbing gait, the
+  /// onset of a turn. Their effect on the end pose is added to its covariance
+  /// (AlignSettings::sweep_model_*, at mid-sweep α·T²/8 and a·T²/8 with T = scan_period_s); the
+  /// pose is unchanged, but the covariance also goes into the map with the scan and into the next
+  /// sweep's continuity prior. 0 (default) takes the interpolation as exact. Measured on the
+  /// simulator (README, "How far to trust the pose covariance"): against an exact map the median
+  /// pose NEES (5.35 for χ²₆) is 9–42 without, 2.2–4.7 with 1 rad/s² and 2 m/s² (9.0 on the rosette
+  /// corridor); the ATE of the tracked runs moves by −17 % to +30 % scene by scene.
+  double sweep_angular_acceleration_radps2 = 0.0;
+  double sweep_acceleration_mps2 = 0.0;
   /// Threads (1–64): every alignment matches its points on this many (align.threads is set from
   /// it), and insert() fills the coarse maps on a second thread while the fine map takes the scan
   /// on the calling one. Poses, covariances and maps are the same for any count.
@@ -189,6 +200,10 @@ struct LidarOdometrySettings {
     if (!(trace_gap > 0.0 && trace_gap < 1.0))
       throw std::invalid_argument("LidarOdometrySettings::trace_gap must be in (0, 1), a fraction of the sweep");
     if (trace_wait_sweeps < 1) throw std::invalid_argument("LidarOdometrySettings::trace_wait_sweeps must be >= 1");
+    if (!(sweep_angular_acceleration_radps2 >= 0.0) || !std::isfinite(sweep_angular_acceleration_radps2))
+      throw std::invalid_argument("LidarOdometrySettings::sweep_angular_acceleration_radps2 must be finite and >= 0 (0: off)");
+    if (!(sweep_acceleration_mps2 >= 0.0) || !std::isfinite(sweep_acceleration_mps2))
+      throw std::invalid_argument("LidarOdometrySettings::sweep_acceleration_mps2 must be finite and >= 0 (0: off)");
     if (!(continuity_rotation_sigma_rad > 0.0) || !std::isfinite(continuity_rotation_sigma_rad))
       throw std::invalid_argument("LidarOdometrySettings::continuity_rotation_sigma_rad must be finite and > 0");
     if (!(continuity_translation_sigma_m > 0.0) || !std::isfinite(continuity_translation_sigma_m))

@@ -197,7 +197,8 @@ inline Eigen::Matrix<double, 6, 6> endInformation(const Eigen::Matrix<double, 12
 struct SweepAlignResult {
   /// The end pose, its covariance (the end's block of the 12×12 H⁻¹ M H⁻¹ with the errors the
   /// points of one plane share, shared_plane_covariance.hpp; of H⁻¹ with
-  /// AlignSettings::shared_plane_errors off; [δθ_e δt_e]), iterations,
+  /// AlignSettings::shared_plane_errors off; plus the sweep's motion model error when
+  /// AlignSettings::sweep_model_* are set; [δθ_e δt_e]), iterations,
   /// residuals, convergence, and the end block's relative minimum information; with an end prior,
   /// the end's information from the points and the start's prior (endInformation) in units of the
   /// end prior's (AlignResult::points_over_prior_information).

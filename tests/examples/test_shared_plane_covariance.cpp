@@ -229,3 +229,58 @@ TEST_CASE("alignSweepToMap: the end pose's covariance with shared plane errors i
   }
   checkTally(tally);
 }
+
+TEST_CASE("alignSweepToMap: an acceleration through the sweep is counted by sweep_model_*, within 10 % of Monte Carlo",
+          "[shared_plane_covariance][montecarlo][sweep_aligner]") {
+  // The body stands at the truth at the sweep's start and end, but in between it departs from it
+  // by 4s(1 − s)·u, u ~ N(0, diag(σ_rot², σ_trans²)) drawn anew every trial (R(s) = R·Exp(4s(1 − s)·u_θ),
+  // t(s) = t + 4s(1 − s)·u_t): a constant acceleration, which the sweep's interpolation between its
+  // two poses cannot follow. σ 2 mrad and 5 mm are the middle of a 10 Hz sweep at 1.6 rad/s² and
+  // 4 m/s². Without the consider term the end pose's mean NEES is far above 6; with it, within 10 %.
+  auto rng = vmpp_test::makeRng(7104);
+  const vmpp::PointNoiseModeld noise;
+  const double sigma_rot = 2e-3, sigma_trans = 5e-3;
+  vmpp_examples::AlignSettings with, without;
+  with.sweep_model_rotation_sigma_rad = sigma_rot;
+  with.sweep_model_translation_sigma_m = sigma_trans;
+  Eigen::Matrix<double, 6, 6> cov_u = Eigen::Matrix<double, 6, 6>::Zero();
+  cov_u.diagonal() << sigma_rot * sigma_rot, sigma_rot * sigma_rot, sigma_rot * sigma_rot, sigma_trans * sigma_trans,
+      sigma_trans * sigma_trans, sigma_trans * sigma_trans;
+  Eigen::Matrix<double, 6, 6> cov_begin = Eigen::Matrix<double, 6, 6>::Zero();
+  cov_begin.diagonal() << 1e-6, 1e-6, 1e-6, 4e-6, 4e-6, 4e-6;  // 1 mrad, 2 mm
+  NeesTally tally;
+  std::vector<vmpp::PointToPlaneResidual<double>> residuals;
+  std::vector<Eigen::Vector3d> scan_end;
+  for (int k = 0; k < 300; ++k) {
+    const vmpp::VoxelMapd map = noisyMap(400, rng);
+    const vmpp::PointToPlaneMatcher<double> matcher(map);
+    const Eigen::Matrix<double, 6, 1> u = vmpp_test::sampleGaussian<6>(rng, cov_u);
+    std::vector<vmpp_examples::SweepPoint> sweep;
+    for (const Eigen::Vector3d& p_world : sample(room(), 150, rng)) {
+      const double s = vmpp_test::uniform(rng, 0.0, 1.0), c = 4.0 * s * (1.0 - s);
+      Eigen::Isometry3d T_s = kTruth;
+      T_s.linear() = kTruth.linear() * vmpp::so3Exp<double>(Eigen::Vector3d(c * u.head<3>()));
+      T_s.translation() += c * u.tail<3>();
+      Eigen::Vector3d p_body = T_s.inverse() * p_world;
+      p_body += vmpp_test::sampleGaussian<3>(rng, noise.sensorCovariance(p_body));
+      sweep.push_back({p_body, s});
+    }
+    const Eigen::Isometry3d T_begin_prior = perturbed(kTruth, cov_begin, rng);
+    const vmpp_examples::SweepMotion start(T_begin_prior, T_begin_prior);
+    const auto a = vmpp_examples::alignSweepToMap(matcher, sweep, noise, start, T_begin_prior, cov_begin, with,
+                                                  residuals, scan_end);
+    const auto b = vmpp_examples::alignSweepToMap(matcher, sweep, noise, start, T_begin_prior, cov_begin, without,
+                                                  residuals, scan_end);
+    REQUIRE(a.end.T_world_body.matrix() == b.end.T_world_body.matrix());  // only the covariance differs
+    tally.add(poseError(kTruth, a.end.T_world_body), a.end.covariance, b.end.covariance, a.end.converged);
+  }
+  const double with_mean = tally.with / tally.trials, without_mean = tally.without / tally.trials;
+  INFO("mean NEES with the sweep's model error " << with_mean << ", without " << without_mean << "; "
+                                                  << tally.converged << " of " << tally.trials << " converged");
+  // Measured: 6.33 with, 28.7 without; 294 of 300 converged (the others end in the re-matching
+  // 2-cycle at a voxel border that the standing sweep above shows in 5; their estimates count too).
+  CHECK(tally.converged >= tally.trials * 95 / 100);
+  CHECK(std::abs(with_mean / 6.0 - 1.0) < 0.1);
+  CHECK(without_mean > vmpp_test::chi2MeanBand95(6, tally.trials).hi);
+  CHECK(without_mean > 1.3 * with_mean);
+}

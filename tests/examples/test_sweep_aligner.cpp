@@ -225,6 +225,12 @@ TEST_CASE("LidarOdometry::alignSweep: pass-through cases, settings, and a sweep 
   bad = {};
   bad.continuity_translation_sigma_m = std::numeric_limits<double>::quiet_NaN();
   CHECK_THROWS_WITH(vmpp_examples::LidarOdometry(bad), Catch::Contains("continuity_translation_sigma_m"));
+  bad = {};
+  bad.sweep_angular_acceleration_radps2 = -1.0;
+  CHECK_THROWS_WITH(vmpp_examples::LidarOdometry(bad), Catch::Contains("sweep_angular_acceleration_radps2"));
+  bad = {};
+  bad.sweep_acceleration_mps2 = std::numeric_limits<double>::infinity();
+  CHECK_THROWS_WITH(vmpp_examples::LidarOdometry(bad), Catch::Contains("sweep_acceleration_mps2"));
 
   // The simulated street (seed 1), driving at 4 s: the first sweep starts the map, de-skewed with
   // the truth; the next sweeps are de-skewed by the last motion, aligned (align) and solved
@@ -234,6 +240,12 @@ TEST_CASE("LidarOdometry::alignSweep: pass-through cases, settings, and a sweep 
   vmpp_sim::Simulator sim(ss);
   const auto truth = [&](double t) { return Eigen::Isometry3d(sim.trajectory().pose(t) * ss.T_body_lidar); };
   vmpp_examples::LidarOdometry odom;
+  // The same odometry, but counting an acceleration through each sweep in the end pose's
+  // covariance: the first sweep it solves must give the same pose and a wider covariance.
+  vmpp_examples::LidarOdometrySettings wide_settings;
+  wide_settings.sweep_angular_acceleration_radps2 = 1.0;
+  wide_settings.sweep_acceleration_mps2 = 2.0;
+  vmpp_examples::LidarOdometry odom_wide(wide_settings);
   const std::size_t first = 40;
   const vmpp_sim::SimulatedScan s0 = sim.scan(first);
   const Eigen::Isometry3d T0 = truth(s0.t_end);
@@ -248,11 +260,13 @@ TEST_CASE("LidarOdometry::alignSweep: pass-through cases, settings, and a sweep 
   CHECK(p0.T_world_body.isApprox(r0.T_world_body));
   CHECK(out.size() == map0.size());
   odom.insert(map0, r0);
+  odom_wide.insert(map0, odom_wide.align(map0, T0));
   // The second sweep placed by the caller at its true pose, so that constant velocity holds.
   const vmpp_sim::SimulatedScan s1 = sim.scan(first + 1);
   const auto map1 = vmpp_examples::voxelGridDownsample(
       vmpp_examples::deskew(s1.points_lidar, s1.dt_s, s1.t_start, truth, truth(s1.t_end)), 0.3, 0.5, 80.0);
   odom.insert(map1, odom.align(map1, truth(s1.t_end)));
+  odom_wide.insert(map1, odom_wide.align(map1, truth(s1.t_end)));
   double worst_m = 0, worst_deg = 0;
   for (std::size_t k = first + 2; k < first + 12; ++k) {
     const vmpp_sim::SimulatedScan s = sim.scan(k);
@@ -268,6 +282,16 @@ TEST_CASE("LidarOdometry::alignSweep: pass-through cases, settings, and a sweep 
     REQUIRE(out.size() == sweep.size());
     CHECK(out.front() == sweep.front().p_body);
     const vmpp_examples::ScanResult r = odom.alignSweep(sweep, rigid, out);
+    if (k == first + 2) {
+      std::vector<Eigen::Vector3d> out_wide;
+      const vmpp_examples::ScanResult rw = odom_wide.alignSweep(sweep, odom_wide.align(scan), out_wide);
+      CHECK(rw.T_world_body.matrix() == r.T_world_body.matrix());
+      const Eigen::Matrix<double, 6, 6> added = rw.covariance - r.covariance;
+      const Eigen::SelfAdjointEigenSolver<Eigen::Matrix<double, 6, 6>> es(added);
+      INFO("added covariance's eigenvalues " << es.eigenvalues().transpose());
+      CHECK(es.eigenvalues()(0) > -1e-12 * r.covariance.norm());  // positive semi-definite
+      CHECK(added.trace() > 0.1 * r.covariance.trace());
+    }
     CHECK(r.aligned);
     CHECK_FALSE(r.unsure);
     CHECK(r.retried == rigid.retried);
