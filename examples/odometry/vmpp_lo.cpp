@@ -173,6 +173,15 @@ int main(int argc, char** argv) {
                  "auto: on for the simulator's rosette, off otherwise")
       ->check(CLI::IsMember({"auto", "on", "off"}))
       ->capture_default_str();
+  app.add_option("--sweep-angular-acceleration", lo.sweep_angular_acceleration_radps2,
+                 "continuous de-skew: angular acceleration within a sweep (1 sigma, rad/s^2) that the sweep's "
+                 "constant-rate motion does not follow; its effect is added to the pose covariance (0: off)")
+      ->check(CLI::NonNegativeNumber)
+      ->capture_default_str();
+  app.add_option("--sweep-acceleration", lo.sweep_acceleration_mps2,
+                 "the same for the linear acceleration, m/s^2 (0: off)")
+      ->check(CLI::NonNegativeNumber)
+      ->capture_default_str();
   app.add_flag("--map-at-reference", map_at_reference,
                "localisation against a map of the reference: each scan is aligned as usual from the constant-velocity "
                "prediction, then inserted at its reference pose (de-skewed by the reference motion), so that every "
@@ -237,8 +246,9 @@ int main(int argc, char** argv) {
     std::vector<double> times = seq.times, ms_scan, ms_load, ms_down, ms_register, ms_align, ms_insert;
     std::size_t unsure = 0, retried = 0, implausible = 0, prior_held = 0, static_scans = 0, reopened = 0, restarted = 0;
     // --map-at-reference: each scan's error against the reference (translation m, rotation deg).
-    std::vector<double> scan_error_m, scan_error_deg;
-    std::size_t bad_scans = 0;
+    std::vector<double> scan_error_m, scan_error_deg, scan_nees;
+    std::size_t bad_scans = 0, bad_scans_unsure = 0, bad_scans_consistent = 0;
+    const double kChi2Pose99 = vmpp::chiSquareQuantile(0.99, 6);
     Eigen::Isometry3d T_first_lidar = Eigen::Isometry3d::Identity();  // simulated: the world is the first sweep's end
     // Error of the estimate T of scan i against the reference, both taken relative to their first pose.
     const auto errorAgainstReference = [&](std::size_t i, const Eigen::Isometry3d& T) -> Eigen::Isometry3d {
@@ -328,6 +338,7 @@ int main(int argc, char** argv) {
         ms_prepare_in_register += ms_down.back() - before;
         r = odom.align(scan, r.T_world_body);
       }
+      double r_nees = -1.0;  // map_at_reference: the scan's pose NEES (-1: none)
       if (map_at_reference) {
         // The scan goes in at its reference pose (in the estimate's world, the first scan's frame),
         // exactly known, de-skewed by the reference motion; the estimate is only measured.
@@ -336,7 +347,22 @@ int main(int argc, char** argv) {
           const Eigen::Isometry3d E = errorAgainstReference(i, r.T_world_body);
           scan_error_m.push_back(E.translation().norm());
           scan_error_deg.push_back(Eigen::AngleAxisd(E.linear()).angle() * 57.29577951308232);
-          bad_scans += scan_error_m.back() > 0.05 || scan_error_deg.back() > 1.0 ? 1 : 0;
+          // The pose NEES: the error in the aligners' convention (R·Exp(δθ), t + δt in the map's
+          // world) against the covariance the scan reports; χ²₆ if that covariance is right.
+          Eigen::Matrix<double, 6, 1> e;
+          const Eigen::AngleAxisd aa(E.linear());
+          e.head<3>() = aa.angle() * aa.axis();
+          e.tail<3>() = est.front().linear() * T_ref.linear() * E.translation();
+          const Eigen::LDLT<Eigen::Matrix<double, 6, 6>> ldlt(r.covariance);
+          if (ldlt.info() == Eigen::Success && ldlt.isPositive() && r.covariance.allFinite()) {
+            r_nees = e.dot(ldlt.solve(e));
+            scan_nees.push_back(r_nees);
+          }
+          const double nees = r_nees;
+          const bool bad = scan_error_m.back() > 0.05 || scan_error_deg.back() > 1.0;
+          bad_scans += bad ? 1 : 0;
+          bad_scans_unsure += bad && r.unsure ? 1 : 0;
+          bad_scans_consistent += bad && nees >= 0 && nees <= kChi2Pose99 ? 1 : 0;
         }
         if (deskew && i > 0) prepareBy(ref[i - 1].inverse() * ref[i]);
         vmpp_examples::ScanResult exact = r;  // the inlier fraction stays the alignment's (retry rule)
@@ -383,6 +409,7 @@ int main(int argc, char** argv) {
           const Eigen::Isometry3d E = errorAgainstReference(i, T);
           std::fprintf(stderr, ", error %.3f m %.2f deg", E.translation().norm(),
                        Eigen::AngleAxisd(E.linear()).angle() * 57.29577951308232);
+          if (r_nees >= 0) std::fprintf(stderr, ", NEES %.1f", r_nees);
         }
         std::fprintf(stderr, "\n");
       }
@@ -427,6 +454,8 @@ int main(int argc, char** argv) {
        << ", \"prior_acceleration_mps2\": " << lo.prior_acceleration_mps2
        << ", \"prior_angular_acceleration_radps2\": " << lo.prior_angular_acceleration_radps2
        << ", \"shared_plane_errors\": " << (lo.align.shared_plane_errors ? "true" : "false")
+       << ", \"sweep_angular_acceleration_radps2\": " << lo.sweep_angular_acceleration_radps2
+       << ", \"sweep_acceleration_mps2\": " << lo.sweep_acceleration_mps2
        << ", \"trace_admission\": " << (lo.trace_admission ? "true" : "false") << ", \"waiting_points\": " << odom.waitingPoints()
        << ", \"downsample_merge_m\": " << merge_m
        << ", \"static_scans\": " << static_scans << ", \"threads\": " << lo.threads << ", \"change_detection\": " << map_settings.change_hits
@@ -438,7 +467,10 @@ int main(int argc, char** argv) {
          << ", \"scan_error_deg_median\": " << percentile(scan_error_deg, 0.5)
          << ", \"scan_error_deg_p95\": " << percentile(scan_error_deg, 0.95)
          << ", \"scan_error_deg_max\": " << *std::max_element(scan_error_deg.begin(), scan_error_deg.end())
-         << ", \"bad_scans\": " << bad_scans;
+         << ", \"bad_scans\": " << bad_scans << ", \"bad_scans_unsure\": " << bad_scans_unsure
+         << ", \"bad_scans_consistent\": " << bad_scans_consistent
+         << ", \"pose_nees_median\": " << percentile(scan_nees, 0.5) << ", \"pose_nees_p95\": " << percentile(scan_nees, 0.95)
+         << ", \"pose_nees_over_chi2_99\": " << std::count_if(scan_nees.begin(), scan_nees.end(), [&](double x) { return x > kChi2Pose99; });
     if (sim) js << ", \"scene\": \"" << scene << "\", \"lidar\": \"" << lidar << "\", \"deskew\": \"" << deskew_mode << "\", \"deskew_passes\": " << deskew_passes;
     js << "}";
     if (!summary_path.empty()) {
