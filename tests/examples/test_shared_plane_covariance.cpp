@@ -121,6 +121,25 @@ void checkTally(const NeesTally& t) {
 const Eigen::Isometry3d kTruth =
     Eigen::Translation3d(0.3, -0.2, 0.1) * Eigen::AngleAxisd(0.3, Eigen::Vector3d(0.2, -0.4, 1.0).normalized());
 
+/// One sweep aligned with two settings that differ only in the covariance they return: its start
+/// tied by the continuity prior to a previous pose drawn about the truth from cov_begin, as a
+/// previous estimate would be; the end's error goes into the tally with both covariances.
+void alignSweepBothWays(const vmpp::PointToPlaneMatcher<double>& matcher, const std::vector<vmpp_examples::SweepPoint>& sweep,
+                        const vmpp::PointNoiseModeld& noise, const Eigen::Matrix<double, 6, 6>& cov_begin,
+                        const vmpp_examples::AlignSettings& with, const vmpp_examples::AlignSettings& without,
+                        std::mt19937_64& rng, NeesTally& tally) {
+  thread_local std::vector<vmpp::PointToPlaneResidual<double>> residuals;
+  thread_local std::vector<Eigen::Vector3d> scan_end;
+  const Eigen::Isometry3d T_begin_prior = perturbed(kTruth, cov_begin, rng);
+  const vmpp_examples::SweepMotion start(T_begin_prior, T_begin_prior);
+  const auto a = vmpp_examples::alignSweepToMap(matcher, sweep, noise, start, T_begin_prior, cov_begin, with,
+                                                residuals, scan_end);
+  const auto b = vmpp_examples::alignSweepToMap(matcher, sweep, noise, start, T_begin_prior, cov_begin, without,
+                                                residuals, scan_end);
+  REQUIRE(a.end.T_world_body.matrix() == b.end.T_world_body.matrix());  // only the covariance differs
+  tally.add(poseError(kTruth, a.end.T_world_body), a.end.covariance, b.end.covariance, a.end.converged);
+}
+
 }  // namespace shared_plane_test
 
 using namespace shared_plane_test;
@@ -210,22 +229,13 @@ TEST_CASE("alignSweepToMap: the end pose's covariance with shared plane errors i
   Eigen::Matrix<double, 6, 6> cov_begin = Eigen::Matrix<double, 6, 6>::Zero();
   cov_begin.diagonal() << 1e-6, 1e-6, 1e-6, 4e-6, 4e-6, 4e-6;  // 1 mrad, 2 mm
   NeesTally tally;
-  std::vector<vmpp::PointToPlaneResidual<double>> residuals;
-  std::vector<Eigen::Vector3d> scan_end;
   for (int k = 0; k < 300; ++k) {
     const vmpp::VoxelMapd map = noisyMap(400, rng);
     const vmpp::PointToPlaneMatcher<double> matcher(map);
     const auto scan = noisyScan(kTruth, noise, 150, rng);
     std::vector<vmpp_examples::SweepPoint> sweep;
     for (const auto& p : scan) sweep.push_back({p, vmpp_test::uniform(rng, 0.0, 1.0)});
-    const Eigen::Isometry3d T_begin_prior = perturbed(kTruth, cov_begin, rng);
-    const vmpp_examples::SweepMotion start(T_begin_prior, T_begin_prior);
-    const auto a = vmpp_examples::alignSweepToMap(matcher, sweep, noise, start, T_begin_prior, cov_begin, with,
-                                                  residuals, scan_end);
-    const auto b = vmpp_examples::alignSweepToMap(matcher, sweep, noise, start, T_begin_prior, cov_begin, without,
-                                                  residuals, scan_end);
-    REQUIRE(a.end.T_world_body.matrix() == b.end.T_world_body.matrix());
-    tally.add(poseError(kTruth, a.end.T_world_body), a.end.covariance, b.end.covariance, a.end.converged);
+    alignSweepBothWays(matcher, sweep, noise, cov_begin, with, without, rng, tally);
   }
   checkTally(tally);
 }
@@ -249,8 +259,6 @@ TEST_CASE("alignSweepToMap: an acceleration through the sweep is counted by swee
   Eigen::Matrix<double, 6, 6> cov_begin = Eigen::Matrix<double, 6, 6>::Zero();
   cov_begin.diagonal() << 1e-6, 1e-6, 1e-6, 4e-6, 4e-6, 4e-6;  // 1 mrad, 2 mm
   NeesTally tally;
-  std::vector<vmpp::PointToPlaneResidual<double>> residuals;
-  std::vector<Eigen::Vector3d> scan_end;
   for (int k = 0; k < 300; ++k) {
     const vmpp::VoxelMapd map = noisyMap(400, rng);
     const vmpp::PointToPlaneMatcher<double> matcher(map);
@@ -265,14 +273,7 @@ TEST_CASE("alignSweepToMap: an acceleration through the sweep is counted by swee
       p_body += vmpp_test::sampleGaussian<3>(rng, noise.sensorCovariance(p_body));
       sweep.push_back({p_body, s});
     }
-    const Eigen::Isometry3d T_begin_prior = perturbed(kTruth, cov_begin, rng);
-    const vmpp_examples::SweepMotion start(T_begin_prior, T_begin_prior);
-    const auto a = vmpp_examples::alignSweepToMap(matcher, sweep, noise, start, T_begin_prior, cov_begin, with,
-                                                  residuals, scan_end);
-    const auto b = vmpp_examples::alignSweepToMap(matcher, sweep, noise, start, T_begin_prior, cov_begin, without,
-                                                  residuals, scan_end);
-    REQUIRE(a.end.T_world_body.matrix() == b.end.T_world_body.matrix());  // only the covariance differs
-    tally.add(poseError(kTruth, a.end.T_world_body), a.end.covariance, b.end.covariance, a.end.converged);
+    alignSweepBothWays(matcher, sweep, noise, cov_begin, with, without, rng, tally);
   }
   const double with_mean = tally.with / tally.trials, without_mean = tally.without / tally.trials;
   INFO("mean NEES with the sweep's model error " << with_mean << ", without " << without_mean << "; "
