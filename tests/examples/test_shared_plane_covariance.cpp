@@ -121,6 +121,13 @@ void checkTally(const NeesTally& t) {
 const Eigen::Isometry3d kTruth =
     Eigen::Translation3d(0.3, -0.2, 0.1) * Eigen::AngleAxisd(0.3, Eigen::Vector3d(0.2, -0.4, 1.0).normalized());
 
+/// The continuity prior of the sweep tests: 1 mrad, 2 mm.
+Eigen::Matrix<double, 6, 6> continuityCovariance() {
+  Eigen::Matrix<double, 6, 6> cov = Eigen::Matrix<double, 6, 6>::Zero();
+  cov.diagonal() << 1e-6, 1e-6, 1e-6, 4e-6, 4e-6, 4e-6;
+  return cov;
+}
+
 /// One sweep aligned with two settings that differ only in the covariance they return: its start
 /// tied by the continuity prior to a previous pose drawn about the truth from cov_begin, as a
 /// previous estimate would be; the end's error goes into the tally with both covariances.
@@ -226,8 +233,7 @@ TEST_CASE("alignSweepToMap: the end pose's covariance with shared plane errors i
   const vmpp::PointNoiseModeld noise;
   vmpp_examples::AlignSettings with, without;
   without.shared_plane_errors = false;
-  Eigen::Matrix<double, 6, 6> cov_begin = Eigen::Matrix<double, 6, 6>::Zero();
-  cov_begin.diagonal() << 1e-6, 1e-6, 1e-6, 4e-6, 4e-6, 4e-6;  // 1 mrad, 2 mm
+  const Eigen::Matrix<double, 6, 6> cov_begin = continuityCovariance();
   NeesTally tally;
   for (int k = 0; k < 300; ++k) {
     const vmpp::VoxelMapd map = noisyMap(400, rng);
@@ -256,8 +262,7 @@ TEST_CASE("alignSweepToMap: an acceleration through the sweep is counted by swee
   Eigen::Matrix<double, 6, 6> cov_u = Eigen::Matrix<double, 6, 6>::Zero();
   cov_u.diagonal() << sigma_rot * sigma_rot, sigma_rot * sigma_rot, sigma_rot * sigma_rot, sigma_trans * sigma_trans,
       sigma_trans * sigma_trans, sigma_trans * sigma_trans;
-  Eigen::Matrix<double, 6, 6> cov_begin = Eigen::Matrix<double, 6, 6>::Zero();
-  cov_begin.diagonal() << 1e-6, 1e-6, 1e-6, 4e-6, 4e-6, 4e-6;  // 1 mrad, 2 mm
+  const Eigen::Matrix<double, 6, 6> cov_begin = continuityCovariance();
   NeesTally tally;
   for (int k = 0; k < 300; ++k) {
     const vmpp::VoxelMapd map = noisyMap(400, rng);
