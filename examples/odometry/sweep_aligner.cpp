@@ -19,6 +19,9 @@ SweepAlignResult alignSweepToMap(const vmpp::PointToPlaneMatcher<double>& matche
   const Eigen::LDLT<Mat6> prior_ldlt(cov_begin_prior);
   if (prior_ldlt.info() != Eigen::Success || !cov_begin_prior.allFinite())
     throw std::invalid_argument("alignSweepToMap: cov_begin_prior is not a finite positive definite covariance");
+  if (!(a.sweep_model_rotation_sigma_rad >= 0.0) || !std::isfinite(a.sweep_model_rotation_sigma_rad) ||
+      !(a.sweep_model_translation_sigma_m >= 0.0) || !std::isfinite(a.sweep_model_translation_sigma_m))
+    throw std::invalid_argument("alignSweepToMap: AlignSettings::sweep_model_* must be finite and >= 0 (0: off)");
   PosePrior continuity;
   continuity.T_world_body = T_world_begin_prior;
   continuity.information = prior_ldlt.solve(Mat6::Identity());

@@ -13,6 +13,7 @@
 #include <catch2/catch.hpp>
 
 #include <cmath>
+#include <limits>
 #include <vector>
 
 #include <Eigen/Geometry>
@@ -289,4 +290,18 @@ TEST_CASE("alignSweepToMap: an acceleration through the sweep is counted by swee
   CHECK(std::abs(with_mean / 6.0 - 1.0) < 0.1);
   CHECK(without_mean > vmpp_test::chi2MeanBand95(6, tally.trials).hi);
   CHECK(without_mean > 1.3 * with_mean);
+
+  // Invalid model sigmas are refused, naming the settings.
+  const vmpp::VoxelMapd map = noisyMap(400, rng);
+  const vmpp::PointToPlaneMatcher<double> matcher(map);
+  std::vector<vmpp_examples::SweepPoint> sweep{{Eigen::Vector3d(2.0, 0.0, 0.0), 0.5}};
+  std::vector<vmpp::PointToPlaneResidual<double>> residuals;
+  std::vector<Eigen::Vector3d> scan_end;
+  for (const double bad : {-1e-3, std::numeric_limits<double>::quiet_NaN()}) {
+    vmpp_examples::AlignSettings a = with;
+    a.sweep_model_translation_sigma_m = bad;
+    CHECK_THROWS_WITH(vmpp_examples::alignSweepToMap(matcher, sweep, noise, vmpp_examples::SweepMotion(kTruth, kTruth),
+                                                     kTruth, cov_begin, a, residuals, scan_end),
+                      Catch::Contains("sweep_model_"));
+  }
 }
