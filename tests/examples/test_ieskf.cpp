@@ -1,7 +1,8 @@
 // IESKF pieces of vmpp_lio (examples/odometry/ieskf.hpp, deskew.hpp) and the simulator's
-// consistency with them: the propagation Jacobian against numeric differentiation, a static IMU
-// keeping the state still, perfect IMU data reproducing the ground truth, and de-skew with the true
-// trajectory putting every point back on the scene.
+// consistency with them: the propagation Jacobian against numeric differentiation, the propagated
+// covariance against Monte Carlo, a static IMU keeping the state still, perfect IMU data
+// reproducing the ground truth, and de-skew with the true trajectory putting every point back on
+// the scene.
 #include <limits>
 #include <catch2/catch.hpp>
 
@@ -65,6 +66,66 @@ TEST_CASE("IESKF: propagation Jacobian matches numeric differentiation", "[ieskf
       CHECK((F - J).cwiseAbs().maxCoeff() < 1e-7);
     }
   }
+}
+
+TEST_CASE("IESKF: the propagated covariance matches Monte Carlo (NEES of 1 s of noisy IMU in the chi-square band)",
+          "[ieskf][montecarlo]") {
+  // Every trial: a true state that moves with known rates and specific force while its biases walk,
+  // the IMU measuring it with white noise and those biases (ten times ImuNoise's defaults, so
+  // that the errors are far from the linearisation's floor), and a filter started from a draw of
+  // N(0, P₀) about the truth that propagates state and covariance (P ← F P Fᵀ + Q, as vmpp_lio
+  // does) through 200 samples at 200 Hz. The error x ⊟ x̂ of (R, p, v, b_g, b_a) against P's
+  // 15×15 block is χ²₁₅ if P is right: its mean over the trials must lie in the 95 % band of 15.
+  // Measured: 14.88 (band 14.46–15.54); with Q halved or doubled 17.6 or 12.6, outside it.
+  auto rng = vmpp_test::makeRng(1301);
+  vmpp_examples::ImuNoise n;
+  n.gyro_noise_density *= 10;
+  n.acc_noise_density *= 10;
+  n.gyro_bias_walk *= 10;
+  n.acc_bias_walk *= 10;
+  const double dt = 0.005;
+  const int steps = 200, trials = 400;
+  vmpp_examples::Matrix18d P0 = vmpp_examples::Matrix18d::Zero();
+  P0.diagonal().segment<3>(0).setConstant(1e-4);   // 10 mrad
+  P0.diagonal().segment<3>(3).setConstant(1e-4);   // 1 cm
+  P0.diagonal().segment<3>(6).setConstant(1e-4);   // 1 cm/s
+  P0.diagonal().segment<3>(9).setConstant(1e-6);   // 1 mrad/s
+  P0.diagonal().segment<3>(12).setConstant(1e-4);  // 1 cm/s²
+  const Eigen::Matrix<double, 15, 15> P0_15 = P0.topLeftCorner<15, 15>();
+  double sum = 0;
+  for (int k = 0; k < trials; ++k) {
+    NavState truth;
+    truth.R = vmpp_test::randomRotation(rng);
+    truth.v = Eigen::Vector3d(1.0, 0.5, -0.2);
+    truth.bg = 0.01 * vmpp_test::gaussVec(rng);
+    truth.ba = 0.1 * vmpp_test::gaussVec(rng);
+    const Eigen::Matrix<double, 15, 1> d0 = vmpp_test::sampleGaussian<15>(rng, P0_15);
+    Vector18d d0_18 = Vector18d::Zero();
+    d0_18.head<15>() = d0;
+    NavState est = truth.plus(d0_18);
+    vmpp_examples::Matrix18d P = P0;
+    for (int i = 0; i < steps; ++i) {
+      const double t = i * dt;
+      // The truth's own rates and specific force (world acceleration R a + g).
+      const Eigen::Vector3d w_true(0.6 * std::sin(3 * t), 0.4, -0.8 * std::cos(2 * t));
+      const Eigen::Vector3d a_true = truth.R.transpose() * Eigen::Vector3d(0.8 * std::cos(t), 0.5, 9.81 + std::sin(4 * t));
+      const Eigen::Vector3d gyro = w_true + truth.bg + n.gyro_noise_density / std::sqrt(dt) * vmpp_test::gaussVec(rng);
+      const Eigen::Vector3d acc = a_true + truth.ba + n.acc_noise_density / std::sqrt(dt) * vmpp_test::gaussVec(rng);
+      const vmpp_examples::Matrix18d F = vmpp_examples::propagationJacobian(est, gyro, acc, dt);
+      P = F * P * F.transpose() + vmpp_examples::processNoise(n, dt);
+      est = vmpp_examples::propagateNominal(est, gyro, acc, dt);
+      truth = vmpp_examples::propagateNominal(truth, w_true + truth.bg, a_true + truth.ba, dt);
+      truth.bg += n.gyro_bias_walk * std::sqrt(dt) * vmpp_test::gaussVec(rng);
+      truth.ba += n.acc_bias_walk * std::sqrt(dt) * vmpp_test::gaussVec(rng);
+    }
+    const Eigen::Matrix<double, 15, 1> e = truth.minus(est).head<15>();
+    sum += e.dot(P.topLeftCorner<15, 15>().ldlt().solve(e));
+  }
+  const double mean = sum / trials;
+  const auto band = vmpp_test::chi2MeanBand95(15, trials);
+  INFO("mean NEES " << mean << ", band " << band.lo << " - " << band.hi);
+  CHECK(mean > band.lo);
+  CHECK(mean < band.hi);
 }
 
 TEST_CASE("IESKF: a static IMU keeps the state still", "[ieskf]") {
