@@ -15,8 +15,10 @@
 // Update (iterated, re-linearised and re-matched at every iterate x_k, prior x̂, P̂): minimise
 //   ‖x_k ⊞ δ ⊟ x̂‖²_P̂⁻¹ + Σ w_i (h_i + J_i δ)²
 // i.e. δ = −(HᵀWH + P̂⁻¹)⁻¹ (HᵀW z + P̂⁻¹ (x_k ⊟ x̂)), the information form of the gain
-// K = (HᵀR⁻¹H + P⁻¹)⁻¹HᵀR⁻¹; P⁺ = (HᵀWH + P̂⁻¹)⁻¹ at the last iterate. (The Jacobian of ⊟ at x_k
-// is taken as identity: the iterates stay within a few mrad of the prior.)
+// K = (HᵀR⁻¹H + P⁻¹)⁻¹HᵀR⁻¹; P⁺ = (HᵀWH + P̂⁻¹)⁻¹ at the last iterate, or, with the errors that
+// the residuals of one plane share (LioSettings::shared_plane_errors, the default), A⁻¹ M A⁻¹ with
+// A that matrix and M = P̂⁻¹ + Cov(HᵀWz) (ieskfUpdate in lidar_inertial_odometry.hpp). (The
+// Jacobian of ⊟ at x_k is taken as identity: the iterates stay within a few mrad of the prior.)
 #pragma once
 
 #include <cmath>

@@ -10,6 +10,7 @@
 
 #include "odometry/deskew.hpp"
 #include "odometry/gauss_newton_aligner.hpp"
+#include "odometry/shared_plane_covariance.hpp"
 
 namespace vmpp_examples {
 
@@ -68,33 +69,11 @@ LioScanResult LidarInertialOdometry::processScan(const std::vector<Eigen::Vector
   const auto scan = downsampleBody(deskewed_);
   out.points = scan.size();
   // 3. Iterated update.
-  const NavState prior = x_;
-  const Matrix18d I18 = Matrix18d::Identity();
-  const Matrix18d P_inv = P_.ldlt().solve(I18);
-  NavState xk = x_;
-  Matrix18d A = P_inv;
-  std::vector<vmpp::PointToPlaneResidual<double>>& res = residuals_;  // reused: no allocation per scan
-  for (int it = 0; it < s_.max_iterations; ++it) {
-    out.iterations = it + 1;
-    const Eigen::Matrix<double, 6, 6> cov_gate = A.ldlt().solve(I18).topLeftCorner<6, 6>();
-    matcher_->matchAll(scan, xk.pose(), noise_, res, &cov_gate);
-    out.residuals = res.size();
-    Eigen::Matrix<double, 6, 6> HtWH;
-    Eigen::Matrix<double, 6, 1> HtWz;
-    huberNormalEquations(res, cov_gate, s_.huber_k, HtWH, HtWz);
-    A = P_inv;
-    A.topLeftCorner<6, 6>() += HtWH;
-    Vector18d b = P_inv * xk.minus(prior);
-    b.head<6>() += HtWz;
-    const Vector18d delta = -A.ldlt().solve(b);
-    if (!delta.allFinite()) break;
-    xk = xk.plus(delta);
-    if (delta.head<3>().norm() < s_.converged_rotation_rad && delta.segment<3>(3).norm() < s_.converged_translation_m)
-      break;
-  }
-  x_ = xk;
-  P_ = A.ldlt().solve(I18);
-  P_ = 0.5 * (P_ + P_.transpose());
+  const IeskfUpdateResult up = ieskfUpdate(*matcher_, scan, noise_, x_, P_, s_, residuals_);
+  x_ = up.x;
+  P_ = up.P;
+  out.iterations = up.iterations;
+  out.residuals = up.residuals;
   out.T_world_body = x_.pose();
   out.cov_pose = P_.topLeftCorner<6, 6>();
   out.unsure = double(out.residuals) < s_.unsure_inlier_fraction * double(std::max<std::size_t>(1, scan.size()));
@@ -102,6 +81,52 @@ LioScanResult LidarInertialOdometry::processScan(const std::vector<Eigen::Vector
   const vmpp::InsertResult ins = map_->insert(scan, out.T_world_body, noise_, out.cov_pose);
   out.reopened_voxels = ins.reopened;
   out.restarted_voxels = ins.restarted_nonplanar;
+  return out;
+}
+
+IeskfUpdateResult ieskfUpdate(const vmpp::PointToPlaneMatcher<double>& matcher, const std::vector<Eigen::Vector3d>& scan,
+                              const vmpp::PointNoiseModeld& noise, const NavState& prior, const Matrix18d& P_prior,
+                              const LioSettings& s, std::vector<vmpp::PointToPlaneResidual<double>>& res) {
+  IeskfUpdateResult out;
+  out.x = prior;
+  const Matrix18d I18 = Matrix18d::Identity();
+  const Matrix18d P_inv = P_prior.ldlt().solve(I18);
+  NavState xk = prior;
+  Matrix18d A = P_inv;
+  Eigen::Matrix<double, 6, 6> cov_gate = P_prior.topLeftCorner<6, 6>();
+  for (int it = 0; it < s.max_iterations; ++it) {
+    out.iterations = it + 1;
+    cov_gate = A.ldlt().solve(I18).topLeftCorner<6, 6>();
+    matcher.matchAll(scan, xk.pose(), noise, res, &cov_gate);
+    out.residuals = res.size();
+    Eigen::Matrix<double, 6, 6> HtWH;
+    Eigen::Matrix<double, 6, 1> HtWz;
+    huberNormalEquations(res, cov_gate, s.huber_k, HtWH, HtWz);
+    A = P_inv;
+    A.topLeftCorner<6, 6>() += HtWH;
+    Vector18d b = P_inv * xk.minus(prior);
+    b.head<6>() += HtWz;
+    const Vector18d delta = -A.ldlt().solve(b);
+    if (!delta.allFinite()) break;
+    xk = xk.plus(delta);
+    if (delta.head<3>().norm() < s.converged_rotation_rad && delta.segment<3>(3).norm() < s.converged_translation_m)
+      break;
+  }
+  out.x = xk;
+  out.P = A.ldlt().solve(I18);
+  if (s.shared_plane_errors && !res.empty()) {
+    // A⁻¹ M A⁻¹ (shared_plane_covariance.hpp): the gradient's covariance with the errors that one
+    // plane's residuals share, in the pose block, plus the prior's information (the covariance of
+    // its term P̂⁻¹(x ⊟ x̂) in b). The residuals are the last iterate's, which built A.
+    thread_local SharedPlaneCovariance<6> shared;
+    shared.clear();
+    for (const auto& r : res) shared.add(r, r.J_pose, huberWeight(r, cov_gate, s.huber_k));
+    Matrix18d M = P_inv;
+    M.topLeftCorner<6, 6>() += shared.gradientCovariance(Eigen::Matrix<double, 6, 6>::Zero());
+    const Matrix18d P_shared = out.P * M * out.P;
+    if (P_shared.allFinite()) out.P = P_shared;
+  }
+  out.P = 0.5 * (out.P + out.P.transpose());
   return out;
 }
 

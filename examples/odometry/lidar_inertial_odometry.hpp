@@ -62,6 +62,14 @@ struct LioSettings {
          init_acc_bias_sigma = 0.1, init_gravity_sigma = 1e-3;
   /// A scan is unsure when fewer than this fraction of its points has a residual.
   double unsure_inlier_fraction = 0.1;
+  /// The updated covariance counts the error that the residuals on one plane share, as the
+  /// LiDAR-only aligners do (AlignSettings::shared_plane_errors, shared_plane_covariance.hpp):
+  /// A⁻¹ M A⁻¹ with A = P̂⁻¹ + HᵀWH and M = P̂⁻¹ + Cov of the residuals' gradient. False gives the
+  /// information form's A⁻¹, which takes each residual's plane error as its own. Against Monte
+  /// Carlo (ctest "ieskfUpdate"): mean pose NEES 6.29 with it, 11.1 without, where 6 is right. On
+  /// the simulator the ATE is the same or lower on every scene over three seeds (README,
+  /// "Simulator and LiDAR-inertial odometry").
+  bool shared_plane_errors = true;
 
   void validate() const {
     map.validate();
@@ -86,6 +94,20 @@ struct LioScanResult {
   bool initialised = false;     ///< false while the static interval is still being collected
   bool unsure = false;
 };
+
+/// The iterated update of one scan (ieskf.hpp's file comment): from the prior x̂, P̂, re-matching
+/// `scan_body` at every iterate, at most s.max_iterations times. Returns the updated state and
+/// covariance (LioSettings::shared_plane_errors chooses which), the residuals of the last
+/// iterate and the iterations. `residuals` is the match buffer (reused: pass the same one).
+struct IeskfUpdateResult {
+  NavState x;
+  Matrix18d P = Matrix18d::Identity();
+  std::size_t residuals = 0;
+  int iterations = 0;
+};
+IeskfUpdateResult ieskfUpdate(const vmpp::PointToPlaneMatcher<double>& matcher, const std::vector<Eigen::Vector3d>& scan_body,
+                              const vmpp::PointNoiseModeld& noise, const NavState& prior, const Matrix18d& P_prior,
+                              const LioSettings& s, std::vector<vmpp::PointToPlaneResidual<double>>& residuals);
 
 class LidarInertialOdometry {
  public:

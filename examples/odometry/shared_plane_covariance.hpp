@@ -57,6 +57,20 @@ class SharedPlaneCovariance {
   /// information prior_information (zero without priors). Returns false, leaving `cov` alone,
   /// when H is not positive definite or the result is not finite.
   bool covariance(const MatN& H, const MatN& prior_information, MatN& cov) {
+    const MatN M = gradientCovariance(prior_information);
+    const Eigen::LLT<MatN> llt(H);
+    if (llt.info() != Eigen::Success) return false;
+    const MatN H_inv = llt.solve(MatN::Identity());
+    const MatN out = H_inv * M * H_inv;
+    if (!out.allFinite()) return false;
+    cov = 0.5 * (out + out.transpose());
+    return true;
+  }
+
+  /// M = Cov(g) of the header, the priors' information prior_information included: for a solve
+  /// whose normal matrix holds more parameters than the residuals touch (a filter's state), embed
+  /// it and form A⁻¹ M A⁻¹ there.
+  MatN gradientCovariance(const MatN& prior_information) {
     MatN M = prior_information;
     for (const Entry& e : entries_) M.noalias() += e.v_point * e.wJ.transpose() * e.wJ;
     // Grouped by the plane's voxel id first, its address only where two planes have one id: the
@@ -74,13 +88,7 @@ class SharedPlaneCovariance {
         A.noalias() += entries_[i].wJ.transpose() * entries_[i].J_plane;
       if (plane) M.noalias() += A * plane->covariance() * A.transpose();
     }
-    const Eigen::LLT<MatN> llt(H);
-    if (llt.info() != Eigen::Success) return false;
-    const MatN H_inv = llt.solve(MatN::Identity());
-    const MatN out = H_inv * M * H_inv;
-    if (!out.allFinite()) return false;
-    cov = 0.5 * (out + out.transpose());
-    return true;
+    return M;
   }
 
  private:

@@ -21,6 +21,7 @@
 #include <vmpp/vmpp.hpp>
 
 #include "odometry/gauss_newton_aligner.hpp"
+#include "odometry/lidar_inertial_odometry.hpp"
 #include "odometry/shared_plane_covariance.hpp"
 #include "odometry/sweep_aligner.hpp"
 #include "support/test_support.hpp"
@@ -304,4 +305,43 @@ TEST_CASE("alignSweepToMap: an acceleration through the sweep is counted by swee
                                                      kTruth, cov_begin, a, residuals, scan_end),
                       Catch::Contains("sweep_model_"));
   }
+}
+
+TEST_CASE("ieskfUpdate: the updated pose covariance with shared plane errors is within 10 % of Monte Carlo",
+          "[shared_plane_covariance][montecarlo][ieskf]") {
+  // vmpp_lio's iterated update on the same room: a prior drawn about the truth from P̂ (5 mrad and
+  // 5 cm on the pose, the other states independent of it), a fresh map and scan every trial. The
+  // information form's (P̂⁻¹ + HᵀWH)⁻¹ counts each residual's plane error as its own;
+  // LioSettings::shared_plane_errors counts the errors one plane's residuals share.
+  auto rng = vmpp_test::makeRng(7105);
+  const vmpp::PointNoiseModeld noise;
+  vmpp_examples::LioSettings with, without;
+  with.shared_plane_errors = true;
+  without.shared_plane_errors = false;
+  vmpp_examples::Matrix18d P_prior = vmpp_examples::Matrix18d::Zero();
+  P_prior.diagonal().segment<3>(0).setConstant(2.5e-5);  // 5 mrad
+  P_prior.diagonal().segment<3>(3).setConstant(2.5e-3);  // 5 cm
+  P_prior.diagonal().segment<12>(6).setConstant(1e-4);
+  vmpp_examples::NavState truth;
+  truth.R = kTruth.linear();
+  truth.p = kTruth.translation();
+  NeesTally tally;
+  std::vector<vmpp::PointToPlaneResidual<double>> residuals;
+  for (int k = 0; k < 300; ++k) {
+    const vmpp::VoxelMapd map = noisyMap(400, rng);
+    const vmpp::PointToPlaneMatcher<double> matcher(map);
+    const auto scan = noisyScan(kTruth, noise, 150, rng);
+    const vmpp_examples::NavState prior = truth.plus(vmpp_test::sampleGaussian<18>(rng, P_prior));
+    const auto a = vmpp_examples::ieskfUpdate(matcher, scan, noise, prior, P_prior, with, residuals);
+    const auto b = vmpp_examples::ieskfUpdate(matcher, scan, noise, prior, P_prior, without, residuals);
+    REQUIRE(a.x.pose().matrix() == b.x.pose().matrix());  // the option changes only the covariance
+    const Eigen::Matrix<double, 6, 6> Pa = a.P.topLeftCorner<6, 6>(), Pb = b.P.topLeftCorner<6, 6>();
+    tally.add(poseError(kTruth, a.x.pose()), Pa, Pb, a.iterations < with.max_iterations);
+  }
+  const double with_mean = tally.with / tally.trials, without_mean = tally.without / tally.trials;
+  INFO("mean pose NEES with shared plane errors " << with_mean << ", information form " << without_mean << "; "
+                                                  << tally.converged << " of " << tally.trials << " converged");
+  CHECK(std::abs(with_mean / 6.0 - 1.0) < 0.1);
+  CHECK(without_mean > vmpp_test::chi2MeanBand95(6, tally.trials).hi);
+  CHECK(without_mean > 1.3 * with_mean);
 }
