@@ -2,14 +2,15 @@
 // 0.5% of the route length with merging on, and merging on must be at least as good as off; forest
 // must complete without divergence; dynamic is run with change detection on and off.
 //
-// Measured with vmpp_lio's defaults (change detection 5, the down-sampler's face merge at 6 cm;
-// seed 1, 2-core EPYC VM, Release), end drift % with merging on / off:
-//   corridor spinning 0.0025 / 0.0040, corridor rosette 0.0039 / 0.0015,
-//   street spinning 0.0010 / 0.0008, street rosette 0.0138 / 0.0141.
+// Measured with vmpp_lio's defaults (change detection 5, the down-sampler's face merge at 6 cm,
+// the update's covariance with shared plane errors; seed 1, 2-core EPYC VM, Release), end drift %
+// with merging on / off:
+//   corridor spinning 0.0024 / 0.0038, corridor rosette 0.0024 / 0.0016,
+//   street spinning 0.0010 / 0.0009, street rosette 0.0141 / 0.0139.
 // "At least as good" is asserted on the ATE, and on the end drift up to 0.02 percentage points
 // (2 cm per 100 m): the end drift differences are at the millimetre level, within what another
-// seed changes (corridor rosette: 0.0039 / 0.0015 % for seed 1, 0.0027 / 0.0015 and
-// 0.0051 / 0.0030 % for seeds 2 and 3).
+// seed changes (corridor rosette, before the shared plane errors: 0.0039 / 0.0015 % for seed 1,
+// 0.0027 / 0.0015 and 0.0051 / 0.0030 % for seeds 2 and 3).
 #include <catch2/catch.hpp>
 
 #include <cstdio>
@@ -51,9 +52,10 @@ void sceneCase(const std::string& scene, const std::string& lidar) {
   CHECK(d_on < 0.5);
   CHECK(d_off < 0.5);
   CHECK(d_on <= d_off + 0.02);
-  // ATE on / off, seed 1: corridor 0.0028 / 0.0038 and 0.0165 / 0.0179 m (spinning / rosette),
-  // street 0.0070 / 0.0102 and 0.0529 / 0.0547 m. Seeds 2 and 3 with the rosette: corridor
-  // 0.0133 / 0.0150 and 0.0144 / 0.0137 m, street 0.0607 / 0.0549 and 0.0512 / 0.0482 m.
+  // ATE on / off, seed 1: corridor 0.0028 / 0.0036 and 0.0149 / 0.0169 m (spinning / rosette),
+  // street 0.0070 / 0.0098 and 0.0529 / 0.0565 m. Seeds 2 and 3 with the rosette, before the
+  // shared plane errors: corridor 0.0133 / 0.0150 and 0.0144 / 0.0137 m, street 0.0607 / 0.0549
+  // and 0.0512 / 0.0482 m.
   CHECK(num(on, "ate_rmse_m") <= num(off, "ate_rmse_m"));
   CHECK(num(on, "unsure_scans") == 0);
 }
@@ -75,9 +77,9 @@ TEST_CASE("vmpp_lio: forest completes without divergence", "[sim][lio][forest]")
 // round the first lap, inside converged voxels. Measured on ten seeds before the face merge
 // (README, "Map life cycle"; 2-core EPYC VM, Release): with change detection 5 the end drift is
 // 0.23–1.5x the static corridor's seed by seed (0.84x on the means), the ATE 0.87–1.32x; without
-// it four of the ten fail. Seed 1 with vmpp_lio's defaults (change detection 5 and the face
-// merge): ATE 0.0027 m, end drift 0.0026 %; with --change-detection 0 (the paper's map):
-// 0.134 m, 0.158 %; static corridor: 0.0028 m, 0.0025 %.
+// it four of the ten fail. Seed 1 with vmpp_lio's defaults (change detection 5, the face merge and
+// the shared plane errors): ATE 0.0025 m, end drift 0.0021 %; with --change-detection 0 (the
+// paper's map): 0.134 m, 0.158 %; static corridor: 0.0028 m, 0.0024 %.
 // Asserted for seed 1: with change detection the end drift and the ATE are within 2x the static
 // corridor's (issue 6's criterion), and without it both are at least twice as large as with it.
 TEST_CASE("vmpp_lio: dynamic scene, change detection on and off", "[sim][lio][dynamic]") {
