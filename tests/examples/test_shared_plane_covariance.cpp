@@ -1,4 +1,5 @@
-// The aligners' pose covariance against Monte Carlo (examples/odometry/shared_plane_covariance.hpp).
+// The aligners' and the IESKF update's pose covariance against Monte Carlo
+// (examples/odometry/shared_plane_covariance.hpp).
 // Every trial builds the map afresh from noisy points, so each plane's error is drawn anew, and
 // aligns a fresh noisy scan of the same surfaces (150 points a patch on a map of 400 a patch).
 // H⁻¹ alone (shared_plane_errors = false) is too small by about 2×: mean NEES 11.8 (rigid) and 8.9
@@ -107,14 +108,16 @@ struct NeesTally {
   }
 };
 
-/// What the file's header states: H⁻¹ above the χ² band of the mean, the shared-plane covariance
-/// within 10 % of 6.
-void checkTally(const NeesTally& t) {
+/// What the file's header states: the covariance without the counted errors (`without`: H⁻¹, or
+/// no sweep model term) above the χ² band of the mean, the one with them within 10 % of 6; and at
+/// least min_converged trials converged.
+void checkTally(const NeesTally& t, const char* with_name = "shared plane errors", const char* without_name = "H^-1",
+                int min_converged = -1) {
   const double with = t.with / t.trials, without = t.without / t.trials;
-  INFO("mean NEES with shared plane errors " << with << ", with H^-1 " << without << "; " << t.converged << " of "
-                                             << t.trials << " converged");
+  INFO("mean NEES with " << with_name << " " << with << ", with " << without_name << " " << without << "; "
+                         << t.converged << " of " << t.trials << " converged");
   // A 2-cycle of re-matching at a voxel border may use all iterations (1 of 300 rigid, 5 sweeps).
-  CHECK(t.converged >= t.trials - 6);
+  CHECK(t.converged >= (min_converged >= 0 ? min_converged : t.trials - 6));
   CHECK(std::abs(with / 6.0 - 1.0) < 0.1);
   CHECK(without > vmpp_test::chi2MeanBand95(6, t.trials).hi);
   CHECK(without > 1.3 * with);
@@ -282,15 +285,9 @@ TEST_CASE("alignSweepToMap: an acceleration through the sweep is counted by swee
     }
     alignSweepBothWays(matcher, sweep, noise, cov_begin, with, without, rng, tally);
   }
-  const double with_mean = tally.with / tally.trials, without_mean = tally.without / tally.trials;
-  INFO("mean NEES with the sweep's model error " << with_mean << ", without " << without_mean << "; "
-                                                  << tally.converged << " of " << tally.trials << " converged");
   // Measured: 6.33 with, 28.7 without; 294 of 300 converged (the others end in the re-matching
   // 2-cycle at a voxel border that the standing sweep above shows in 5; their estimates count too).
-  CHECK(tally.converged >= tally.trials * 95 / 100);
-  CHECK(std::abs(with_mean / 6.0 - 1.0) < 0.1);
-  CHECK(without_mean > vmpp_test::chi2MeanBand95(6, tally.trials).hi);
-  CHECK(without_mean > 1.3 * with_mean);
+  checkTally(tally, "the sweep's model error", "shared plane errors only", tally.trials * 95 / 100);
 
   // Invalid model sigmas are refused, naming the settings.
   const vmpp::VoxelMapd map = noisyMap(400, rng);
@@ -338,10 +335,8 @@ TEST_CASE("ieskfUpdate: the updated pose covariance with shared plane errors is 
     const Eigen::Matrix<double, 6, 6> Pa = a.P.topLeftCorner<6, 6>(), Pb = b.P.topLeftCorner<6, 6>();
     tally.add(poseError(kTruth, a.x.pose()), Pa, Pb, a.iterations < with.max_iterations);
   }
-  const double with_mean = tally.with / tally.trials, without_mean = tally.without / tally.trials;
-  INFO("mean pose NEES with shared plane errors " << with_mean << ", information form " << without_mean << "; "
-                                                  << tally.converged << " of " << tally.trials << " converged");
-  CHECK(std::abs(with_mean / 6.0 - 1.0) < 0.1);
-  CHECK(without_mean > vmpp_test::chi2MeanBand95(6, tally.trials).hi);
-  CHECK(without_mean > 1.3 * with_mean);
+  // Measured: 6.29 with, 11.1 without. Within vmpp_lio's five iterations (LioSettings::
+  // max_iterations) 55 of the 300 meet the convergence thresholds; the others' estimates count in
+  // the NEES as they are, as vmpp_lio uses them, so convergence is not asserted.
+  checkTally(tally, "shared plane errors", "the information form", 0);
 }
