@@ -88,7 +88,6 @@ IeskfUpdateResult ieskfUpdate(const vmpp::PointToPlaneMatcher<double>& matcher, 
                               const vmpp::PointNoiseModeld& noise, const NavState& prior, const Matrix18d& P_prior,
                               const LioSettings& s, std::vector<vmpp::PointToPlaneResidual<double>>& res) {
   IeskfUpdateResult out;
-  out.x = prior;
   const Matrix18d I18 = Matrix18d::Identity();
   const Matrix18d P_inv = P_prior.ldlt().solve(I18);
   NavState xk = prior;

@@ -114,19 +114,11 @@ SweepAlignResult alignSweepToMap(const vmpp::PointToPlaneMatcher<double>& matche
     // The returned covariance, at the last iteration: with the errors the residuals of one plane
     // share (shared_plane_covariance.hpp); the gate of the iterations keeps H⁻¹.
     res.end.covariance = cov.bottomRightCorner<6, 6>();
-    if (last && a.shared_plane_errors) {
+    // Both from this iteration's residuals, each one's Jacobian and weight computed once.
+    const bool model_error = a.sweep_model_rotation_sigma_rad > 0 || a.sweep_model_translation_sigma_m > 0;
+    if (last && (a.shared_plane_errors || model_error)) {
       thread_local SharedPlaneCovariance<12> shared;
       shared.clear();
-      for (const auto& r : residuals) {
-        const SweepPoint& sp = sweep[r.point_index];
-        const SweepPointRotation& at = rotations[r.point_index];
-        shared.add(r, m_used.residualJacobian(r.normal_world, sp.p_body, sp.s, at.E, at.Jr),
-                   huberWeight(r, cov_gate, a.huber_k));
-      }
-      Mat12 shared_cov;
-      if (shared.covariance(H, prior_information, shared_cov)) res.end.covariance = shared_cov.bottomRightCorner<6, 6>();
-    }
-    if (last && (a.sweep_model_rotation_sigma_rad > 0 || a.sweep_model_translation_sigma_m > 0)) {
       // The sweep's own motion model error (AlignSettings::sweep_model_*): how the solution moves
       // with an acceleration through the sweep that the interpolation does not have, δx = −H⁻¹ B u
       // (B = Σ wᵢ Jᵢᵀ Gᵢ, the columns of Gᵢ scaled to u's σ), so its covariance is H⁻¹ B Bᵀ H⁻¹.
@@ -137,14 +129,23 @@ SweepAlignResult alignSweepToMap(const vmpp::PointToPlaneMatcher<double>& matche
         const SweepPointRotation& at = rotations[r.point_index];
         const double w = huberWeight(r, cov_gate, a.huber_k);
         const Eigen::Matrix<double, 1, 12> J = m_used.residualJacobian(r.normal_world, sp.p_body, sp.s, at.E, at.Jr);
-        const double c = 4.0 * sp.s * (1.0 - sp.s);
-        Eigen::Matrix<double, 1, 6> G;
-        G << -c * a.sweep_model_rotation_sigma_rad * (r.normal_world.transpose() * R_b * at.E) * vmpp::skew<double>(sp.p_body),
-            c * a.sweep_model_translation_sigma_m * r.normal_world.transpose();
-        B.noalias() += w * J.transpose() * G;
+        if (a.shared_plane_errors) shared.add(r, J, w);
+        if (model_error) {
+          const double c = 4.0 * sp.s * (1.0 - sp.s);
+          Eigen::Matrix<double, 1, 6> G;
+          G << -c * a.sweep_model_rotation_sigma_rad * (r.normal_world.transpose() * R_b * at.E) *
+                   vmpp::skew<double>(sp.p_body),
+              c * a.sweep_model_translation_sigma_m * r.normal_world.transpose();
+          B.noalias() += w * J.transpose() * G;
+        }
       }
-      const Eigen::Matrix<double, 12, 6> K = cov * B;
-      res.end.covariance += (K * K.transpose()).bottomRightCorner<6, 6>();
+      Mat12 shared_cov;
+      if (a.shared_plane_errors && shared.covariance(H, prior_information, shared_cov))
+        res.end.covariance = shared_cov.bottomRightCorner<6, 6>();
+      if (model_error) {
+        const Eigen::Matrix<double, 12, 6> K = cov * B;
+        res.end.covariance += (K * K.transpose()).bottomRightCorner<6, 6>();
+      }
     }
     // The end's information is the inverse of its marginal covariance (H⁻¹'s: what the points
     // and priors constrain, whatever the shared plane errors).

@@ -350,19 +350,16 @@ int main(int argc, char** argv) {
           // The pose NEES: the error in the aligners' convention (R·Exp(δθ), t + δt in the map's
           // world) against the covariance the scan reports; χ²₆ if that covariance is right.
           Eigen::Matrix<double, 6, 1> e;
-          const Eigen::AngleAxisd aa(E.linear());
-          e.head<3>() = aa.angle() * aa.axis();
-          e.tail<3>() = est.front().linear() * T_ref.linear() * E.translation();
+          e << vmpp_examples::so3Log(E.linear()), est.front().linear() * T_ref.linear() * E.translation();
           const Eigen::LDLT<Eigen::Matrix<double, 6, 6>> ldlt(r.covariance);
           if (ldlt.info() == Eigen::Success && ldlt.isPositive() && r.covariance.allFinite()) {
             r_nees = e.dot(ldlt.solve(e));
             scan_nees.push_back(r_nees);
           }
-          const double nees = r_nees;
           const bool bad = scan_error_m.back() > 0.05 || scan_error_deg.back() > 1.0;
           bad_scans += bad ? 1 : 0;
           bad_scans_unsure += bad && r.unsure ? 1 : 0;
-          bad_scans_consistent += bad && nees >= 0 && nees <= kChi2Pose99 ? 1 : 0;
+          bad_scans_consistent += bad && r_nees >= 0 && r_nees <= kChi2Pose99 ? 1 : 0;
         }
         if (deskew && i > 0) prepareBy(ref[i - 1].inverse() * ref[i]);
         vmpp_examples::ScanResult exact = r;  // the inlier fraction stays the alignment's (retry rule)
