@@ -182,6 +182,28 @@ add_test(NAME vmpp_lo_needs_input COMMAND ${CMAKE_COMMAND} "-DCMD=$<TARGET_FILE:
 add_test(NAME vmpp_lo_kitti_or_scene COMMAND ${CMAKE_COMMAND} "-DCMD=$<TARGET_FILE:vmpp_lo>;--kitti;x;--scene;street"
                                           "-DEXPECT=excludes" -P ${CMAKE_CURRENT_SOURCE_DIR}/cmake/expect_failure.cmake)
 
+# The seed campaign script (examples/odometry/sim_campaign.py, Debian's /usr/bin/python3): a paired
+# comparison of two spellings of the same settings, and the clear failures.
+if(EXISTS /usr/bin/python3)
+  set(_campaign_py ${PROJECT_SOURCE_DIR}/examples/odometry/sim_campaign.py)
+  add_test(NAME sim_campaign_statistics COMMAND /usr/bin/python3 -m doctest ${_campaign_py})
+  add_test(NAME sim_campaign_compare COMMAND ${CMAKE_COMMAND} -DPY=/usr/bin/python3 -DSCRIPT=${_campaign_py}
+                                             -DAPP=$<TARGET_FILE:vmpp_lo> -DDIR=${CMAKE_CURRENT_BINARY_DIR}/sim_campaign
+                                             -P ${CMAKE_CURRENT_SOURCE_DIR}/cmake/check_sim_campaign.cmake)
+  add_test(NAME sim_campaign_failed_run COMMAND ${CMAKE_COMMAND}
+           "-DCMD=/usr/bin/python3;${_campaign_py};--app;$<TARGET_FILE:vmpp_lo>;--scene;corridor;--seeds;1;--config;bad=--no-such-option;--out;${CMAKE_CURRENT_BINARY_DIR}/sim_campaign_bad"
+           "-DEXPECT=failed: bad corridor spinning seed 1: exit [0-9]+, see .*corridor_spinning_s1.log"
+           -P ${CMAKE_CURRENT_SOURCE_DIR}/cmake/expect_failure.cmake)
+  add_test(NAME sim_campaign_needs_app COMMAND ${CMAKE_COMMAND}
+           "-DCMD=/usr/bin/python3;${_campaign_py};--app;${CMAKE_CURRENT_BINARY_DIR}/no_such_app;--scene;corridor;--seeds;1;--out;${CMAKE_CURRENT_BINARY_DIR}/sim_campaign_bad"
+           "-DEXPECT=--app .*no_such_app: not an executable file" -P ${CMAKE_CURRENT_SOURCE_DIR}/cmake/expect_failure.cmake)
+  add_test(NAME sim_campaign_bad_seeds COMMAND ${CMAKE_COMMAND}
+           "-DCMD=/usr/bin/python3;${_campaign_py};--app;$<TARGET_FILE:vmpp_lo>;--scene;corridor;--seeds;8-1;--out;${CMAKE_CURRENT_BINARY_DIR}/sim_campaign_bad"
+           "-DEXPECT=--seeds: '8-1' is not a seed or a range like 1-8" -P ${CMAKE_CURRENT_SOURCE_DIR}/cmake/expect_failure.cmake)
+else()
+  message(STATUS "vmpp: /usr/bin/python3 not found; the sim_campaign tests are not added")
+endif()
+
 # vmpp_sim writes a sequence that vmpp_lio --kitti reads back; broken copies give clear errors.
 set(_sim "${CMAKE_CURRENT_BINARY_DIR}/sim_sequence")
 add_test(NAME vmpp_sim_write COMMAND vmpp_sim --scene corridor --duration 8 --out ${_sim}/good)

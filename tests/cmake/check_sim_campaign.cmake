@@ -1,0 +1,32 @@
+# ctest helper: sim_campaign.py (PY, the script SCRIPT) runs APP on the first second of the simulated
+# corridor for seeds 1-2 in two configurations that are the same settings spelt differently
+# (--retry-inlier-ratio 0.8 is the default), so the paired comparison must find every seed equal;
+# it must write one CSV row per run and the PNG.
+file(REMOVE_RECURSE "${DIR}")
+execute_process(COMMAND ${PY} ${SCRIPT} --app ${APP} --scene corridor --seeds 1-2 --common-args "--duration 1"
+                        --config "plain=" --config "spelt=--retry-inlier-ratio 0.8" --out ${DIR} --plot ${DIR}/ate.png
+                RESULT_VARIABLE rc OUTPUT_VARIABLE out ERROR_VARIABLE err)
+if(rc)
+  message(FATAL_ERROR "sim_campaign.py exited ${rc}:\n${out}\n${err}")
+endif()
+if(NOT out MATCHES "\\| plain \\| corridor \\| spinning \\| 2 \\| 2 \\| 0\\.00[0-9]+ \\[-\\]")
+  message(FATAL_ERROR "no summary row for 'plain' with 2 runs, both tracked:\n${out}")
+endif()
+if(NOT out MATCHES "\\| spelt \\| corridor \\| spinning \\| 2 \\| 0 \\| 0 \\| 2 \\| 1 \\| 1 \\|")
+  message(FATAL_ERROR "the paired comparison of equal settings is not 0 better, 0 worse, 2 equal:\n${out}")
+endif()
+file(STRINGS "${DIR}/results.csv" _rows)
+list(LENGTH _rows _n)
+if(NOT _n EQUAL 5)
+  message(FATAL_ERROR "results.csv: expected a header and 4 rows, got ${_n} lines")
+endif()
+list(FILTER _rows INCLUDE REGEX ",ok,")
+list(LENGTH _rows _ok)
+if(NOT _ok EQUAL 4)
+  message(FATAL_ERROR "results.csv: expected 4 runs ok, got ${_ok}")
+endif()
+file(READ "${DIR}/ate.png" _png LIMIT 8 HEX)
+if(NOT _png STREQUAL "89504e470d0a1a0a")
+  message(FATAL_ERROR "${DIR}/ate.png is not a PNG (starts ${_png})")
+endif()
+message(STATUS "4 runs, the equal settings found equal, CSV and PNG written")
