@@ -211,8 +211,8 @@ def main():
 
     with open(os.path.join(a.out, "results.csv"), "w", newline="") as f:
         w = csv.writer(f)
-        fields = [x for x in ("ate_rmse_m", "end_error_m", "end_drift_pct", "unsure_scans", "ms_per_scan_median",
-                              "peak_rss_mb") if x != a.metric]
+        fields = [x for x in ("ate_rmse_m", "end_error_m", "end_drift_pct", "end_error_deg", "max_rotation_error_deg",
+                              "rpe_rmse_deg", "unsure_scans", "ms_per_scan_median", "peak_rss_mb") if x != a.metric]
         w.writerow(["config", "scene", "lidar", "seed", "status", a.metric, "tracked"] + fields)
         for r in runs:
             key = r[:4]

@@ -162,11 +162,22 @@ int main(int argc, char** argv) {
     if (!gt.empty()) {
       double route = 0;
       for (std::size_t k = 1; k < gt.size(); ++k) route += (gt[k].translation() - gt[k - 1].translation()).norm();
-      const Eigen::Isometry3d rel_gt = gt.front().inverse() * gt.back(), rel_est = est.front().inverse() * est.back();
-      const double end_err = (rel_gt.inverse() * rel_est).translation().norm();
+      // Errors of the pose relative to the first one (translation and rotation), as vmpp_lo reports them.
+      const auto relativeError = [&](std::size_t k) {
+        return (gt.front().inverse() * gt[k]).inverse() * (est.front().inverse() * est[k]);
+      };
+      const Eigen::Isometry3d E_end = relativeError(gt.size() - 1);
+      const double end_err = E_end.translation().norm();
+      double max_rotation_error_deg = 0;
+      for (std::size_t k = 0; k < gt.size(); ++k)
+        max_rotation_error_deg =
+            std::max(max_rotation_error_deg, Eigen::AngleAxisd(relativeError(k).linear()).angle() * 57.29577951308232);
+      const vmpp_examples::RpeResult rpe = vmpp_examples::computeRpe(est, gt);
       js << ", \"ate_rmse_m\": " << vmpp_examples::computeAte(est, gt).rmse_m
-         << ", \"rpe_rmse_m\": " << vmpp_examples::computeRpe(est, gt).translation_rmse_m
-         << ", \"end_drift_pct\": " << 100.0 * end_err / std::max(route, 1e-9) << ", \"route_m\": " << route;
+         << ", \"rpe_rmse_m\": " << rpe.translation_rmse_m << ", \"rpe_rmse_deg\": " << rpe.rotation_rmse_deg
+         << ", \"end_drift_pct\": " << 100.0 * end_err / std::max(route, 1e-9) << ", \"route_m\": " << route
+         << ", \"end_error_deg\": " << Eigen::AngleAxisd(E_end.linear()).angle() * 57.29577951308232
+         << ", \"max_rotation_error_deg\": " << max_rotation_error_deg;
     }
     js << ", \"ms_per_scan_median\": " << percentile(ms_scan, 0.5) << ", \"ms_per_scan_p95\": " << percentile(ms_scan, 0.95)
        << ", \"ms_simulate_median\": " << percentile(ms_sim, 0.5) << ", \"peak_rss_mb\": " << double(ru.ru_maxrss) / 1024.0

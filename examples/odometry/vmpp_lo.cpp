@@ -436,9 +436,20 @@ int main(int argc, char** argv) {
     js.precision(4);
     js << "{\"scans\": " << n;
     if (!ref.empty() && n >= 3) {
+      // Rotation: the ATE's alignment takes out one rotation of the whole trajectory, so a frame that
+      // turned early (the rosette's first sweeps rolling at standstill) hides there; the errors
+      // against the reference from the first pose on do not.
+      const vmpp_examples::RpeResult rpe = vmpp_examples::computeRpe(est, ref);
+      double max_rotation_error_deg = 0;
+      for (std::size_t k = 0; k < n; ++k)
+        max_rotation_error_deg = std::max(
+            max_rotation_error_deg, Eigen::AngleAxisd(errorAgainstReference(k, est[k]).linear()).angle() * 57.29577951308232);
+      const Eigen::Isometry3d E_end = errorAgainstReference(n - 1, est.back());
       js << ", \"ate_rmse_m\": " << vmpp_examples::computeAte(est, ref).rmse_m;
-      js << ", \"rpe_rmse_m\": " << vmpp_examples::computeRpe(est, ref).translation_rmse_m;
-      js << ", \"end_error_m\": " << errorAgainstReference(n - 1, est.back()).translation().norm();
+      js << ", \"rpe_rmse_m\": " << rpe.translation_rmse_m << ", \"rpe_rmse_deg\": " << rpe.rotation_rmse_deg;
+      js << ", \"end_error_m\": " << E_end.translation().norm()
+         << ", \"end_error_deg\": " << Eigen::AngleAxisd(E_end.linear()).angle() * 57.29577951308232
+         << ", \"max_rotation_error_deg\": " << max_rotation_error_deg;
     }
     js << ", \"ms_per_scan_median\": " << percentile(ms_scan, 0.5) << ", \"ms_per_scan_p95\": " << percentile(ms_scan, 0.95)
        << ", \"ms_load_median\": " << percentile(ms_load, 0.5) << ", \"ms_downsample_median\": " << percentile(ms_down, 0.5)
