@@ -89,7 +89,7 @@ set_tests_properties(vmpp_lo_sim_forest PROPERTIES PASS_REGULAR_EXPRESSION "\"sc
 # reports the default change detection (5) that the map was given.
 add_test(NAME vmpp_lo_sim_corridor COMMAND vmpp_lo --scene corridor --duration 5)
 set_tests_properties(vmpp_lo_sim_corridor PROPERTIES PASS_REGULAR_EXPRESSION
-                     "\"scans\": 50, \"ate_rmse_m\": 0\\.00[0-9]*,.*\"unsure_scans\": 0,.*\"change_detection\": 5,")
+                     "\"scans\": 50, \"ate_rmse_m\": 0\\.00[0-9]*,.*\"end_error_deg\": 0\\.0[0-9]*, \"max_rotation_error_deg\": 0\\.[01][0-9]*,.*\"unsure_scans\": 0,.*\"change_detection\": 5,")
 # The corridor's first 20 s, through its first corner (scan 128: the turn rate steps from 0 to
 # 86°/s): measured ATE 0.0057 m, no scan unsure (without the motion prior, --prior-acceleration 0
 # --prior-angular-acceleration 0: 0.0059 m and two unsure, scans 129 and 135, whose alignments
@@ -102,9 +102,12 @@ set_tests_properties(vmpp_lo_sim_corridor PROPERTIES PASS_REGULAR_EXPRESSION
 # holds (LidarOdometrySettings::unsure_points_over_prior_information), which the bound requires:
 # the spinning LiDAR sees the side walls and the floor through the turn. With the down-sampler's
 # face merge (--downsample-merge, default 0.06 m): ATE 0.0050 m, one scan unsure, none prior-held.
+# Rotation against the truth from the first pose on: 0.091° at the end, 2.32° at most (scan 128, the
+# sweep in which the rate steps); the bound is < 0.5° at the end and < 3° at any scan. The first 5 s
+# (vmpp_lo_sim_corridor above): 0.015° at the end and 0.086° at most, bound < 0.1° and < 0.2°.
 add_test(NAME vmpp_lo_sim_corridor_corner COMMAND vmpp_lo --scene corridor --duration 20)
 set_tests_properties(vmpp_lo_sim_corridor_corner PROPERTIES PASS_REGULAR_EXPRESSION
-                     "\"scans\": 200, \"ate_rmse_m\": 0\\.(00|01[0-4])[0-9]*,.*\"unsure_scans\": [0-2],.*\"implausible_motion_scans\": 0, \"prior_held_scans\": 0,")
+                     "\"scans\": 200, \"ate_rmse_m\": 0\\.(00|01[0-4])[0-9]*,.*\"end_error_deg\": 0\\.[0-4][0-9]*, \"max_rotation_error_deg\": [0-2]\\.[0-9]*,.*\"unsure_scans\": [0-2],.*\"implausible_motion_scans\": 0, \"prior_held_scans\": 0,")
 # Localisation against a map of the ground truth (--map-at-reference: every scan aligned from the
 # constant-velocity prediction of the true poses, then inserted at its true pose), so that each
 # error is one scan's. The corridor's walls lie on faces of the 0.3 m down-sampling grid; without
@@ -208,10 +211,11 @@ endif()
 set(_sim "${CMAKE_CURRENT_BINARY_DIR}/sim_sequence")
 add_test(NAME vmpp_sim_write COMMAND vmpp_sim --scene corridor --duration 8 --out ${_sim}/good)
 set_tests_properties(vmpp_sim_write PROPERTIES FIXTURES_SETUP sim_sequence)
+# The 8 s sequence read back: the rotation against the truth is 0.055° at most (bound < 0.3°).
 add_test(NAME vmpp_lio_reads_sim_sequence COMMAND vmpp_lio --kitti ${_sim}/good --no-plot --out ${_sim}/est.tum
                                                    --ground-truth-out ${_sim}/gt.tum --map-out ${_sim}/map.csv)
 set_tests_properties(vmpp_lio_reads_sim_sequence PROPERTIES FIXTURES_REQUIRED sim_sequence
-                     PASS_REGULAR_EXPRESSION "\"scans\": 7[0-9], \"ate_rmse_m\": 0\\.0[0-4].*\"end_drift_pct\": 0\\.[0-4]")
+                     PASS_REGULAR_EXPRESSION "\"scans\": 7[0-9], \"ate_rmse_m\": 0\\.0[0-4].*\"end_drift_pct\": 0\\.[0-4].*\"max_rotation_error_deg\": 0\\.[0-2]")
 add_test(NAME vmpp_sim_bad_copies COMMAND ${CMAKE_COMMAND} -DSRC=${_sim}/good -DDST=${_sim}
                                           -P ${CMAKE_CURRENT_SOURCE_DIR}/cmake/make_bad_sim.cmake)
 set_tests_properties(vmpp_sim_bad_copies PROPERTIES FIXTURES_REQUIRED sim_sequence FIXTURES_SETUP bad_sim)
