@@ -20,6 +20,7 @@ Standard library only, but for --plot.
 """
 import argparse
 import csv
+import json
 import math
 import os
 import shlex
@@ -188,7 +189,6 @@ def main():
             summary = None
             if rc == 0 and os.path.exists(r[5]):
                 try:
-                    import json
                     with open(r[5]) as f:
                         summary = json.load(f)
                 except ValueError as e:
