@@ -45,7 +45,7 @@ vmpp_add_test(vmpp_test_unit core/test_point_noise_model.cpp core/test_plane.cpp
 vmpp_add_test(vmpp_test_examples examples/test_ply_reader.cpp examples/test_pcd_reader.cpp examples/test_datasets.cpp
               examples/test_ieskf.cpp examples/test_voxel_grid.cpp examples/test_lidar_odometry.cpp
               examples/test_sweep_aligner.cpp examples/test_registration_skew.cpp examples/test_pose_prior.cpp
-              examples/test_shared_plane_covariance.cpp)
+              examples/test_shared_plane_covariance.cpp examples/test_standstill_detector.cpp)
 target_include_directories(vmpp_test_examples PRIVATE ${PROJECT_SOURCE_DIR}/examples)
 target_link_libraries(vmpp_test_examples PRIVATE vmpp_odometry)
 file(MAKE_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR}/scratch)
@@ -81,12 +81,19 @@ endforeach()
 # its points), its defaults (change detection 5 among them), the first 10 s of the forest with the
 # spinning LiDAR: measured ATE 0.0036 m (0.0034 m with --deskew passes; 0.0038 m without change
 # detection; 0.0037 m since the down-sampler's face merge); the bound is ATE < 0.01 m. Where vmpp_lo does not hold yet (the rosette): README.
+# With the standstill test (--standstill auto, default; the scene stands still for 2 s, 19 sweeps
+# after the first): ATE 0.0036 m, 23 static scans (the 24th has moved 1.7 cm). The bound is 19-24
+# static scans: fewer if the test misses the standstill, more if it lets 4 cm of motion pass.
 add_test(NAME vmpp_lo_sim_forest COMMAND vmpp_lo --scene forest --duration 10)
-set_tests_properties(vmpp_lo_sim_forest PROPERTIES PASS_REGULAR_EXPRESSION "\"scans\": 100, \"ate_rmse_m\": 0\\.00")
+set_tests_properties(vmpp_lo_sim_forest PROPERTIES PASS_REGULAR_EXPRESSION
+                     "\"scans\": 100, \"ate_rmse_m\": 0\\.00.*\"static_scans\": (19|2[0-4]), \"standstill\": \"auto\",")
 # The corridor's first 5 s (3 m wide: the 2 m coarse level once pulled a right pose 0.9 m off at the
 # first pillar, ATE 0.19 m), defaults: measured ATE 0.0043 m (0.0035 m and one scan unsure with
 # --deskew passes), no scan unsure; the bound is ATE < 0.01 m, no scan unsure, and the summary
-# reports the default change detection (5) that the map was given.
+# reports the default change detection (5) that the map was given. With the standstill test
+# (default): ATE 0.0058 m, 0.035° at the end and 0.120° at most, 25 static scans: along a corridor
+# forward motion hardly changes the ranges, and the 24th and 25th scans, 1.7 and 2.9 cm on, pass as
+# still (README, "Standstill at the start").
 add_test(NAME vmpp_lo_sim_corridor COMMAND vmpp_lo --scene corridor --duration 5)
 set_tests_properties(vmpp_lo_sim_corridor PROPERTIES PASS_REGULAR_EXPRESSION
                      "\"scans\": 50, \"ate_rmse_m\": 0\\.00[0-9]*,.*\"end_error_deg\": 0\\.0[0-9]*, \"max_rotation_error_deg\": 0\\.[01][0-9]*,.*\"unsure_scans\": 0,.*\"change_detection\": 5,")
@@ -105,6 +112,8 @@ set_tests_properties(vmpp_lo_sim_corridor PROPERTIES PASS_REGULAR_EXPRESSION
 # Rotation against the truth from the first pose on: 0.091° at the end, 2.32° at most (scan 128, the
 # sweep in which the rate steps); the bound is < 0.5° at the end and < 3° at any scan. The first 5 s
 # (vmpp_lo_sim_corridor above): 0.015° at the end and 0.086° at most, bound < 0.1° and < 0.2°.
+# With the standstill test (default): ATE 0.0056 m, two scans unsure, none implausible or
+# prior-held, 0.059° at the end and 2.31° at most.
 add_test(NAME vmpp_lo_sim_corridor_corner COMMAND vmpp_lo --scene corridor --duration 20)
 set_tests_properties(vmpp_lo_sim_corridor_corner PROPERTIES PASS_REGULAR_EXPRESSION
                      "\"scans\": 200, \"ate_rmse_m\": 0\\.(00|01[0-4])[0-9]*,.*\"end_error_deg\": 0\\.[0-4][0-9]*, \"max_rotation_error_deg\": [0-2]\\.[0-9]*,.*\"unsure_scans\": [0-2],.*\"implausible_motion_scans\": 0, \"prior_held_scans\": 0,")
@@ -113,7 +122,7 @@ set_tests_properties(vmpp_lo_sim_corridor_corner PROPERTIES PASS_REGULAR_EXPRESS
 # error is one scan's. The corridor's walls lie on faces of the 0.3 m down-sampling grid; without
 # the down-sampler's face merge each scan rolls ±0.2° towards level (median 0.186°, p95 0.349°
 # over the first 20 s), with it median 0.045°, p95 0.131° (measured). Bounds: median < 0.1°,
-# p95 < 0.2°, and the face merge reported on.
+# p95 < 0.2°, and the face merge reported on. The same with the standstill test (default).
 add_test(NAME vmpp_lo_sim_corridor_map_at_reference COMMAND vmpp_lo --scene corridor --duration 20 --map-at-reference)
 set_tests_properties(vmpp_lo_sim_corridor_map_at_reference PROPERTIES PASS_REGULAR_EXPRESSION
                      "\"downsample_merge_m\": 0\\.0600,.*\"map_at_reference\": true,.*\"scan_error_deg_median\": 0\\.0[0-9]*, \"scan_error_deg_p95\": 0\\.[01][0-9]*,")
@@ -128,9 +137,13 @@ set_tests_properties(vmpp_lo_sim_forest_rosette_static_start PROPERTIES PASS_REG
 # rosette: a voxel's points wait for a second trace of the pattern): measured ATE 0.022 m, end
 # error 0.22 m (0.030 and 0.19 m without the motion prior); with --trace-admission off (and no
 # motion prior) 0.72 m and 54 m, lost. The bound is ATE < 0.1 m with trace admission reported on.
+# With the standstill test (default; the scene stands still for 2 s, 19 sweeps after the first):
+# ATE 0.0175 m, end error 0.030 m, 22 static scans (the 23rd has moved 1.3 cm); with --standstill
+# off as above. The bound is also 19-24 static scans: fewer if the test misses the standstill,
+# more if it lets 4 cm of motion pass.
 add_test(NAME vmpp_lo_sim_street_rosette COMMAND vmpp_lo --scene street --lidar rosette --duration 20)
 set_tests_properties(vmpp_lo_sim_street_rosette PROPERTIES PASS_REGULAR_EXPRESSION
-                     "\"scans\": 200, \"ate_rmse_m\": 0\\.0[0-9]*,.*\"trace_admission\": true,")
+                     "\"scans\": 200, \"ate_rmse_m\": 0\\.0[0-9]*,.*\"trace_admission\": true,.*\"static_scans\": (19|2[0-4]), \"standstill\": \"auto\",")
 # The rosette's first 20 s in the square corridor, through its first corner, defaults: measured
 # ATE 0.115 m, end error 0.24 m: 1–2 cm until the corner, where the rosette faces the end wall
 # with 100–130 points a sweep and the error grows to 0.24 m. Without the motion prior
@@ -143,7 +156,8 @@ set_tests_properties(vmpp_lo_sim_street_rosette PROPERTIES PASS_REGULAR_EXPRESSI
 # the motion prior holds the pose along the wall: scans 127–137 report a direction held by the
 # prior (LidarOdometrySettings::unsure_points_over_prior_information), 11 of the 200, where the
 # error grows from 2 cm to 0.9 m (1.1 m at scan 138). The bound, 8–14 such scans, fails if the
-# corner goes unflagged or the flag spreads to the straights.
+# corner goes unflagged or the flag spreads to the straights. With the standstill test (default,
+# 26 static scans): ATE 0.152 m, 11 scans prior-held.
 add_test(NAME vmpp_lo_sim_corridor_rosette COMMAND vmpp_lo --scene corridor --lidar rosette --duration 20)
 set_tests_properties(vmpp_lo_sim_corridor_rosette PROPERTIES PASS_REGULAR_EXPRESSION
                      "\"scans\": 200, \"ate_rmse_m\": 0\\.([0-2]|3[0-4])[0-9]*,.*\"prior_held_scans\": ([89]|1[0-4]),.*\"prior_acceleration_mps2\": 4\\.0000,")
@@ -163,6 +177,8 @@ set_tests_properties(vmpp_lo_sim_corridor_rosette PROPERTIES PASS_REGULAR_EXPRES
 # (530-532 and 544 were flagged), the error there staying near the slide's 0.3 m. With the
 # down-sampler's face merge (default since): ATE 0.1315 m, 9 scans unsure (129, 300-303, 543-545,
 # 832), 4 poses implausible: the slide at 300, and 543-545 at the corner (0.19-0.33 m off).
+# With the standstill test (default, 25 static scans): ATE 0.1309 m, 16 scans unsure, 4 poses
+# implausible.
 add_test(NAME vmpp_lo_sim_dynamic COMMAND vmpp_lo --scene dynamic --duration 90)
 set_tests_properties(vmpp_lo_sim_dynamic PROPERTIES PASS_REGULAR_EXPRESSION
                      "\"scans\": 900, \"ate_rmse_m\": 0\\.(0|1)[0-9]*,.*\"implausible_motion_scans\": [1-9],.*\"change_detection\": 5,")

@@ -29,6 +29,7 @@
 #include "odometry/app_support.hpp"
 #include "odometry/deskew.hpp"
 #include "odometry/lidar_odometry.hpp"
+#include "odometry/standstill_detector.hpp"
 #include "odometry/voxel_grid.hpp"
 #include "sim/simulator.hpp"
 
@@ -88,8 +89,16 @@ int main(int argc, char** argv) {
       ->check(CLI::NonNegativeNumber);
   app.add_option("--static-start", static_start_s,
                  "the sensor stands still for this many seconds from the first scan: those scans go into the map at "
-                 "the first pose, unaligned (needs scan times: --scene, or DIR/times.txt)")
+                 "the first pose, unaligned (needs scan times: --scene, or DIR/times.txt); overrides --standstill")
       ->check(CLI::NonNegativeNumber);
+  std::string standstill = "auto";
+  app.add_option("--standstill", standstill,
+                 "auto: while each scan's ranges match, bearing by bearing and within the range noise, those of the "
+                 "scans before it at the first pose (StandstillDetector), the sensor is taken to stand still and the "
+                 "scan goes into the map at the first pose, unaligned; the first scan that does not match ends it; "
+                 "off: every scan is aligned")
+      ->check(CLI::IsMember({"auto", "off"}))
+      ->capture_default_str();
   app.add_option("--out", out_path, "write the estimated trajectory (TUM format)");
   app.add_option("--reference-out", reference_out_path,
                  "write the reference poses at the scans (TUM format): --poses, DIR/poses.txt or the simulator's");
@@ -254,6 +263,12 @@ int main(int argc, char** argv) {
     const auto errorAgainstReference = [&](std::size_t i, const Eigen::Isometry3d& T) -> Eigen::Isometry3d {
       return (ref.front().inverse() * ref[i]).inverse() * (est.front().inverse() * T);
     };
+    // Standstill at the start (--standstill auto): each scan, before alignment, against the raw
+    // scans taken at the first pose so far (the first, and every later one judged still).
+    vmpp_examples::StandstillSettings still_settings;
+    still_settings.range_stddev_m = odom.noise().settings().range_stddev_m;
+    vmpp_examples::StandstillDetector still_detector(still_settings);
+    bool detecting_standstill = standstill == "auto" && !(static_start_s > 0);
     for (std::size_t i = 0; i < n; ++i) {
       const auto t_scan = Clock::now();
       auto t0 = Clock::now();
@@ -273,6 +288,16 @@ int main(int argc, char** argv) {
         raw = vmpp_examples::readKittiBin(seq.scan_files[i]);
       }
       ms_load.push_back(msSince(t0));
+      vmpp_examples::StandstillTest still_test;
+      if (detecting_standstill) {
+        if (i == 0) {
+          still_detector.setReference(raw);
+        } else {
+          still_test = still_detector.compare(raw);
+          if (still_test.still) still_detector.addToReference(raw);
+          else detecting_standstill = false;  // the first scan that moved ends the start
+        }
+      }
       // The first scan is the whole map the second is aligned to: on the coarser grid most of its
       // 0.5 m voxels hold fewer than the 5 points a plane needs.
       const double leaf = i == 0 ? first_leaf_m : leaf_m;
@@ -313,10 +338,11 @@ int main(int argc, char** argv) {
 
       t0 = Clock::now();
       double ms_prepare_in_register = 0;
-      // Standing still (--static-start): the scan goes in at the first pose with its exact
-      // covariance, as the first scan does. A map of several sweeps is what a sparse pattern (the
-      // rosette) needs before alignment against it is unbiased; see README.
-      const bool standing = i > 0 && static_start_s > 0 && times[i] - times[0] < static_start_s;
+      // Standing still (--static-start, or --standstill auto's test): the scan goes in at the first
+      // pose with its exact covariance, as the first scan does. A map of several sweeps is what a
+      // sparse pattern (the rosette) needs before alignment against it is unbiased; see README.
+      const bool standing =
+          i > 0 && ((static_start_s > 0 && times[i] - times[0] < static_start_s) || still_test.still);
       vmpp_examples::ScanResult r;
       if (standing) {
         r.T_world_body = poses.front();
@@ -399,6 +425,10 @@ int main(int argc, char** argv) {
         // Largest standard deviation of the pose, and with a reference the error so far.
         const Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> cov_t(r.covariance.bottomRightCorner<3, 3>());
         std::fprintf(stderr, ", sigma_t_max %.3f m", std::sqrt(std::max(0.0, cov_t.eigenvalues()(2))));
+        if (i > 0 && still_test.compared > 0)
+          std::fprintf(stderr, ", standstill test: %zu compared, %zu sectors, largest shift %.4f m, median %.4f m%s",
+                       still_test.compared, still_test.sectors, still_test.max_sector_shift_m,
+                       still_test.median_difference_m, standing ? ", standing" : "");
         if (lo.trace_admission)
           std::fprintf(stderr, ", admitted %zu (%zu had waited), waiting %zu", r.admitted_points, r.admitted_waiting_points,
                        r.waiting_points);
@@ -466,7 +496,9 @@ int main(int argc, char** argv) {
        << ", \"sweep_acceleration_mps2\": " << lo.sweep_acceleration_mps2
        << ", \"trace_admission\": " << (lo.trace_admission ? "true" : "false") << ", \"waiting_points\": " << odom.waitingPoints()
        << ", \"downsample_merge_m\": " << merge_m
-       << ", \"static_scans\": " << static_scans << ", \"threads\": " << lo.threads << ", \"change_detection\": " << map_settings.change_hits
+       << ", \"static_scans\": " << static_scans
+       << ", \"standstill\": \"" << (static_start_s > 0 ? "static-start" : standstill) << "\""
+       << ", \"threads\": " << lo.threads << ", \"change_detection\": " << map_settings.change_hits
        << ", \"reopened_voxels\": " << reopened << ", \"restarted_voxels\": " << restarted << ", \"merging\": " << (no_merging ? "false" : "true") << ", \"assign_by_projection\": " << (map_settings.assign_by_projection ? "true" : "false") << ", \"fusion\": \"" << fusion << "\"";
     if (map_at_reference && !scan_error_m.empty())
       js << ", \"map_at_reference\": true, \"scan_error_m_median\": " << percentile(scan_error_m, 0.5)
