@@ -139,7 +139,7 @@ set_tests_properties(vmpp_lo_sim_forest_rosette_static_start PROPERTIES PASS_REG
 # motion prior) 0.72 m and 54 m, lost. The bound is ATE < 0.1 m with trace admission reported on.
 # With the standstill test (default; the scene stands still for 2 s, 19 sweeps after the first):
 # ATE 0.0175 m, end error 0.030 m, 22 static scans (the 23rd has moved 1.3 cm); with --standstill
-# off as above. The bound is also 19-24 static scans: fewer if the test misses the standstill,
+# off 0.0205 m and 0.236 m. The bound is also 19-24 static scans: fewer if the test misses the standstill,
 # more if it lets 4 cm of motion pass.
 add_test(NAME vmpp_lo_sim_street_rosette COMMAND vmpp_lo --scene street --lidar rosette --duration 20)
 set_tests_properties(vmpp_lo_sim_street_rosette PROPERTIES PASS_REGULAR_EXPRESSION
