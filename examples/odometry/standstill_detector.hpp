@@ -35,16 +35,11 @@ struct StandstillSettings {
   double bearing_cell_rad = 0.3 * 3.14159265358979323846 / 180.0;
   /// Range noise of one return, m (σ_d of the point noise model).
   double range_stddev_m = 0.02;
-  // A cell is compared where its reference returns agree and lie close to the return's bearing
-  // (comparable() below). One return elsewhere in the cell says nothing of how fast the range
-  // changes across it (a surface at grazing incidence, an edge): a rosette, whose sweeps cross a
-  // cell at a different place each time, then shows range differences of centimetres standing
-  // still.
   /// Still while, in every bearing sector with enough compared returns (12 azimuth sectors of 30°
   /// by 3 elevation bands split at ±15°), the median of the signed range difference is at most
   /// this many range σ. Standing still on the simulator (seed 1, corridor, street, forest) the
   /// largest stays within 0.0071 m (spinning) and 0.0146 m (rosette), and 1σ = 0.02 m is reached
-  /// after 1.3–5 cm of motion (README, "Standstill at the start").
+  /// after 1.3–5 cm of motion, in a corridor after up to 10 cm (README, "Standstill at the start").
   double max_sector_shift_sigma = 1.0;
   /// A sector takes part with at least this many compared returns.
   std::size_t min_sector_returns = 100;
@@ -170,8 +165,11 @@ class StandstillDetector {
 
   /// A cell's reference describes the range at `ray` when its returns agree (within 4 range σ)
   /// and lie close to the ray in bearing: within half a cell for two or more returns, within a
-  /// tenth of one for a single return (a spinning LiDAR fires at the same bearings every sweep; a
-  /// rosette's single return elsewhere in the cell says nothing of the range at this bearing).
+  /// quarter of one for a single return. A spinning LiDAR fires at the same bearings every sweep;
+  /// a rosette crosses a cell at a new place each time, and one return elsewhere in the cell says
+  /// nothing of how fast the range changes across it (a surface at grazing incidence, an edge):
+  /// compared with single returns up to half a cell away, the rosette street standing still shows
+  /// sector shifts of up to 0.055 m.
   bool comparable(const Cell& c, const Eigen::Vector3d& ray) const {
     if (c.max - c.min > 4.0 * s_.range_stddev_m) return false;
     const double offset = (ray - c.ray_sum.normalized()).norm();  // chord ≈ angle, rad

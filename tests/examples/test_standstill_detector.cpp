@@ -4,8 +4,11 @@
 #include <catch2/catch.hpp>
 
 #include <cmath>
+#include <functional>
 #include <limits>
 #include <stdexcept>
+#include <string>
+#include <utility>
 #include <vector>
 
 #include <Eigen/Geometry>
@@ -153,33 +156,27 @@ TEST_CASE("standstill detector: nothing to compare is not still and bad points a
 }
 
 TEST_CASE("standstill detector: invalid settings name the field", "[examples][standstill]") {
-  const auto throwsNaming = [](vmpp_examples::StandstillSettings s, const std::string& field) {
+  using Settings = vmpp_examples::StandstillSettings;
+  const double nan = std::numeric_limits<double>::quiet_NaN(), inf = std::numeric_limits<double>::infinity();
+  const std::vector<std::pair<std::string, std::function<void(Settings&)>>> cases = {
+      {"bearing_cell_rad", [](Settings& s) { s.bearing_cell_rad = 0; }},
+      {"range_stddev_m", [&](Settings& s) { s.range_stddev_m = nan; }},
+      {"max_sector_shift_sigma", [](Settings& s) { s.max_sector_shift_sigma = -1; }},
+      {"min_sector_returns", [](Settings& s) { s.min_sector_returns = 0; }},
+      {"max_median_difference_sigma", [&](Settings& s) { s.max_median_difference_sigma = inf; }},
+      {"min_compared", [](Settings& s) { s.min_compared = 0; }},
+      {"min_range_m", [](Settings& s) { s.min_range_m = -0.1; }},
+  };
+  for (const auto& [field, spoil] : cases) {
+    CAPTURE(field);
+    Settings s;
+    spoil(s);
+    std::string message;
     try {
       vmpp_examples::StandstillDetector d(s);
     } catch (const std::invalid_argument& e) {
-      return std::string(e.what()).find(field) != std::string::npos;
+      message = e.what();
     }
-    return false;
-  };
-  vmpp_examples::StandstillSettings s;
-  s.bearing_cell_rad = 0;
-  CHECK(throwsNaming(s, "bearing_cell_rad"));
-  s = {};
-  s.range_stddev_m = std::numeric_limits<double>::quiet_NaN();
-  CHECK(throwsNaming(s, "range_stddev_m"));
-  s = {};
-  s.max_sector_shift_sigma = -1;
-  CHECK(throwsNaming(s, "max_sector_shift_sigma"));
-  s = {};
-  s.min_sector_returns = 0;
-  CHECK(throwsNaming(s, "min_sector_returns"));
-  s = {};
-  s.max_median_difference_sigma = std::numeric_limits<double>::infinity();
-  CHECK(throwsNaming(s, "max_median_difference_sigma"));
-  s = {};
-  s.min_compared = 0;
-  CHECK(throwsNaming(s, "min_compared"));
-  s = {};
-  s.min_range_m = -0.1;
-  CHECK(throwsNaming(s, "min_range_m"));
+    CHECK(message.find("StandstillSettings::" + field) != std::string::npos);
+  }
 }
