@@ -1,9 +1,11 @@
 # ctest helper: sim_campaign.py (PY, the script SCRIPT) runs APP on the first second of the simulated
 # corridor for seeds 1-2 in two configurations that are the same settings spelt differently
 # (--retry-inlier-ratio 0.8 is the default), so the paired comparison must find every seed equal;
-# it must write one CSV row per run and the PNG.
+# it must write one CSV row per run and the PNG. --standstill off: the corridor stands still for its
+# first 2 s, and with the standstill test every scan of the first second would be static (ATE 0).
+# The runs must align.
 file(REMOVE_RECURSE "${DIR}")
-execute_process(COMMAND ${PY} ${SCRIPT} --app ${APP} --scene corridor --seeds 1-2 --common-args "--duration 1"
+execute_process(COMMAND ${PY} ${SCRIPT} --app ${APP} --scene corridor --seeds 1-2 --common-args "--duration 1 --standstill off"
                         --config "plain=" --config "spelt=--retry-inlier-ratio 0.8" --out ${DIR} --plot ${DIR}/ate.png
                 RESULT_VARIABLE rc OUTPUT_VARIABLE out ERROR_VARIABLE err)
 if(rc)
