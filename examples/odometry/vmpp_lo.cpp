@@ -294,8 +294,12 @@ int main(int argc, char** argv) {
           still_detector.setReference(raw);
         } else {
           still_test = still_detector.compare(raw);
-          if (still_test.still) still_detector.addToReference(raw);
-          else detecting_standstill = false;  // the first scan that moved ends the start
+          if (still_test.still) {
+            still_detector.addToReference(raw);
+          } else {  // the first scan that moved ends the start, and the reference's memory goes
+            detecting_standstill = false;
+            still_detector = vmpp_examples::StandstillDetector(still_settings);
+          }
         }
       }
       // The first scan is the whole map the second is aligned to: on the coarser grid most of its
