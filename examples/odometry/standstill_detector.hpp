@@ -85,7 +85,8 @@ class StandstillDetector {
   static constexpr int kAzimuthSectors = 12;
   static constexpr int kElevationBands = 3;
 
-  explicit StandstillDetector(const StandstillSettings& s = {}) : s_(s) { s_.validate(); }
+  explicit StandstillDetector(const StandstillSettings& s = {})
+      : s_((s.validate(), s)), n_az_(static_cast<std::int64_t>(std::ceil(2.0 * kPi / s_.bearing_cell_rad)) + 1) {}
 
   const StandstillSettings& settings() const noexcept { return s_; }
   /// Bearing cells the reference holds returns in.
@@ -106,11 +107,11 @@ class StandstillDetector {
   void addToReference(const std::vector<PointT>& points_sensor) {
     cells_.reserve(cells_.size() + points_sensor.size());
     for (const auto& p : points_sensor) {
-      Eigen::Vector3d ray;
-      double r = 0;
-      std::int64_t key = 0;
-      if (!bearingOf(p, ray, r, key)) continue;
-      Cell& c = cells_[key];
+      Bearing b;
+      if (!bearingOf(p, b)) continue;
+      const Eigen::Vector3d& ray = b.ray;
+      const double r = b.range;
+      Cell& c = cells_[b.key];
       c.ray_sum += ray;
       c.min = c.n ? std::min(c.min, r) : r;
       c.max = c.n ? std::max(c.max, r) : r;
@@ -128,17 +129,15 @@ class StandstillDetector {
     std::vector<double> abs_diffs;
     abs_diffs.reserve(points_sensor.size());
     for (const auto& p : points_sensor) {
-      Eigen::Vector3d ray;
-      double r = 0;
-      std::int64_t key = 0;
-      if (!bearingOf(p, ray, r, key)) continue;
-      const auto it = cells_.find(key);
+      Bearing b;
+      if (!bearingOf(p, b)) continue;
+      const auto it = cells_.find(b.key);
       if (it == cells_.end()) continue;
       const Cell& c = it->second;
-      if (!comparable(c, ray)) continue;
-      const double d = r - c.sum / static_cast<double>(c.n);
+      if (!comparable(c, b.ray)) continue;
+      const double d = b.range - c.sum / static_cast<double>(c.n);
       abs_diffs.push_back(std::abs(d));
-      by_sector[static_cast<std::size_t>(sectorOf(ray))].push_back(d);
+      by_sector[static_cast<std::size_t>(b.sector)].push_back(d);
     }
     out.compared = abs_diffs.size();
     if (abs_diffs.empty()) return out;
@@ -182,33 +181,35 @@ class StandstillDetector {
     return *mid;
   }
 
-  /// Sector of a unit ray: 12 azimuth sectors of 30°, 3 elevation bands split at ±15°.
-  static int sectorOf(const Eigen::Vector3d& ray) {
-    const int a = std::min(kAzimuthSectors - 1,
-                           static_cast<int>((std::atan2(ray.y(), ray.x()) + kPi) / (2.0 * kPi) * kAzimuthSectors));
-    constexpr double kBand = 15.0 * kPi / 180.0;
-    const double el = std::asin(std::clamp(ray.z(), -1.0, 1.0));
-    const int e = el < -kBand ? 0 : (el > kBand ? 2 : 1);
-    return e * kAzimuthSectors + std::max(0, a);
-  }
+  /// A point's unit ray and range, its bearing cell, and its sector (12 azimuth sectors of 30°,
+  /// 3 elevation bands split at ±15°).
+  struct Bearing {
+    Eigen::Vector3d ray;
+    double range = 0;
+    std::int64_t key = 0;
+    int sector = 0;
+  };
 
-  /// Unit ray, range and bearing cell of a point; false for non-finite points and points closer
-  /// than min_range_m.
+  /// False for non-finite points and points closer than min_range_m.
   template <typename PointT>
-  bool bearingOf(const PointT& p, Eigen::Vector3d& ray, double& r, std::int64_t& key) const {
+  bool bearingOf(const PointT& p, Bearing& b) const {
     const Eigen::Vector3d q(static_cast<double>(p.x()), static_cast<double>(p.y()), static_cast<double>(p.z()));
     if (!q.allFinite()) return false;
-    r = q.norm();
-    if (!(r >= s_.min_range_m) || !(r > 0.0)) return false;
-    ray = q / r;
-    const double az = std::atan2(ray.y(), ray.x()) + kPi;                     // [0, 2π]
-    const double el = std::asin(std::clamp(ray.z(), -1.0, 1.0)) + 0.5 * kPi;  // [0, π]
-    const auto n_az = static_cast<std::int64_t>(std::ceil(2.0 * kPi / s_.bearing_cell_rad)) + 1;
-    key = static_cast<std::int64_t>(el / s_.bearing_cell_rad) * n_az + static_cast<std::int64_t>(az / s_.bearing_cell_rad);
+    b.range = q.norm();
+    if (!(b.range >= s_.min_range_m) || !(b.range > 0.0)) return false;
+    b.ray = q / b.range;
+    const double az = std::atan2(b.ray.y(), b.ray.x()) + kPi;  // [0, 2π]
+    const double el = std::asin(std::clamp(b.ray.z(), -1.0, 1.0));  // [−π/2, π/2]
+    b.key = static_cast<std::int64_t>((el + 0.5 * kPi) / s_.bearing_cell_rad) * n_az_ +
+            static_cast<std::int64_t>(az / s_.bearing_cell_rad);
+    constexpr double kBand = 15.0 * kPi / 180.0;
+    const int a = std::max(0, std::min(kAzimuthSectors - 1, static_cast<int>(az / (2.0 * kPi) * kAzimuthSectors)));
+    b.sector = (el < -kBand ? 0 : (el > kBand ? 2 : 1)) * kAzimuthSectors + a;
     return true;
   }
 
   StandstillSettings s_;
+  std::int64_t n_az_;  ///< bearing cells around the azimuth
   std::unordered_map<std::int64_t, Cell> cells_;  ///< bearing cell → its reference ranges, m
 };
 
