@@ -45,7 +45,8 @@ vmpp_add_test(vmpp_test_unit core/test_point_noise_model.cpp core/test_plane.cpp
 vmpp_add_test(vmpp_test_examples examples/test_ply_reader.cpp examples/test_pcd_reader.cpp examples/test_datasets.cpp
               examples/test_ieskf.cpp examples/test_voxel_grid.cpp examples/test_lidar_odometry.cpp
               examples/test_sweep_aligner.cpp examples/test_registration_skew.cpp examples/test_pose_prior.cpp
-              examples/test_shared_plane_covariance.cpp examples/test_standstill_detector.cpp)
+              examples/test_shared_plane_covariance.cpp examples/test_standstill_detector.cpp
+              examples/test_ground_truth_trajectory.cpp)
 target_include_directories(vmpp_test_examples PRIVATE ${PROJECT_SOURCE_DIR}/examples)
 target_link_libraries(vmpp_test_examples PRIVATE vmpp_odometry)
 file(MAKE_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR}/scratch)
@@ -117,6 +118,13 @@ set_tests_properties(vmpp_lo_sim_corridor PROPERTIES PASS_REGULAR_EXPRESSION
 add_test(NAME vmpp_lo_sim_corridor_corner COMMAND vmpp_lo --scene corridor --duration 20)
 set_tests_properties(vmpp_lo_sim_corridor_corner PROPERTIES PASS_REGULAR_EXPRESSION
                      "\"scans\": 200, \"ate_rmse_m\": 0\\.(00|01[0-4])[0-9]*,.*\"end_error_deg\": 0\\.[0-4][0-9]*, \"max_rotation_error_deg\": [0-2]\\.[0-9]*,.*\"unsure_scans\": [0-2],.*\"implausible_motion_scans\": 0, \"prior_held_scans\": 0,")
+# The same 20 s with the yaw rate ramped into the corner over 0.5 s (--corner-transition 0.5, a
+# clothoid of 0.75 m at either end of the corner) instead of stepping: measured ATE 0.0044 m, one
+# scan unsure, and 0.31° at most against the truth (2.31° with the step, scan 128), 0.012° at the
+# end. The bound: ATE < 0.01 m and < 1° at any scan, which the step's 2.3° fails.
+add_test(NAME vmpp_lo_sim_corridor_corner_clothoid COMMAND vmpp_lo --scene corridor --duration 20 --corner-transition 0.5)
+set_tests_properties(vmpp_lo_sim_corridor_corner_clothoid PROPERTIES PASS_REGULAR_EXPRESSION
+                     "\"scans\": 200, \"ate_rmse_m\": 0\\.00[0-9]*,.*\"max_rotation_error_deg\": 0\\.[0-9]*,.*\"unsure_scans\": [0-2],.*\"implausible_motion_scans\": 0, \"prior_held_scans\": 0,")
 # Localisation against a map of the ground truth (--map-at-reference: every scan aligned from the
 # constant-velocity prediction of the true poses, then inserted at its true pose), so that each
 # error is one scan's. The corridor's walls lie on faces of the 0.3 m down-sampling grid; without

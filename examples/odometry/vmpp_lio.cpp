@@ -40,7 +40,7 @@ int main(int argc, char** argv) {
   std::string scene = "corridor", lidar = "spinning", kitti_dir, out_path = "vmpp_lio_trajectory.tum", summary_path,
               plot_path, fusion = "exact", map_csv = "vmpp_lio_map.csv", gt_path = "vmpp_lio_ground_truth.tum";
   unsigned seed = 1;
-  double duration_s = 0, laps = 0;
+  double duration_s = 0, laps = 0, corner_transition_s = 0;
   bool no_merging = false, no_plot = false;
   vmpp_examples::LioSettings lio;
   app.add_option("--scene", scene, "simulated scene: corridor, street, forest, dynamic")
@@ -49,6 +49,9 @@ int main(int argc, char** argv) {
   app.add_option("--seed", seed, "simulation seed");
   app.add_option("--duration", duration_s, "simulate only the first seconds (0: whole path)")->check(CLI::NonNegativeNumber);
   app.add_option("--laps", laps, "times round the scene's loop (0: the scene's own: dynamic 2, others 1)")
+      ->check(CLI::NonNegativeNumber);
+  app.add_option("--corner-transition", corner_transition_s,
+                 "seconds over which the yaw rate ramps to its value in a corner, along a clothoid at each end (0: circular arcs, whose yaw rate steps)")
       ->check(CLI::NonNegativeNumber);
   app.add_option("--kitti", kitti_dir, "read a sequence written by vmpp_sim instead of simulating");
   app.add_option("--out", out_path, "estimated trajectory (TUM)");
@@ -100,6 +103,7 @@ int main(int argc, char** argv) {
       ss.seed = seed;
       ss.duration_s = duration_s;
       ss.laps = laps;
+      ss.corner_transition_s = corner_transition_s;
       seq = vmpp_sim::simulateLazy(ss);
     }
     lio.T_body_lidar = seq.T_body_lidar;

@@ -41,7 +41,7 @@ int main(int argc, char** argv) {
   CLI::App app{"vmpp_lo: LiDAR-only odometry on the vmpp mergeable voxel map"};
   std::string kitti_dir, poses_path, out_path, reference_out_path, plot_path, summary_path, fusion = "exact", scene, lidar = "spinning";
   unsigned seed = 1;
-  double duration_s = 0, static_start_s = 0;
+  double duration_s = 0, static_start_s = 0, corner_transition_s = 0;
   int deskew_passes = 2;
   std::string deskew_mode = "continuous";
   double leaf_m = 0.3, first_leaf_m = 0.1, min_range_m = 0.5, max_range_m = 80.0, merge_m = -1.0;
@@ -60,6 +60,10 @@ int main(int argc, char** argv) {
       ->needs(scene_opt);
   app.add_option("--seed", seed, "simulation seed")->needs(scene_opt);
   app.add_option("--duration", duration_s, "simulate only the first seconds (0: the whole path)")
+      ->check(CLI::NonNegativeNumber)
+      ->needs(scene_opt);
+  app.add_option("--corner-transition", corner_transition_s,
+                 "seconds over which the yaw rate ramps to its value in a corner, along a clothoid at each end (0: circular arcs, whose yaw rate steps)")
       ->check(CLI::NonNegativeNumber)
       ->needs(scene_opt);
   app.add_option("--deskew-passes", deskew_passes,
@@ -218,6 +222,7 @@ int main(int argc, char** argv) {
       ss.lidar = vmpp_sim::lidarTypeFromName(lidar);
       ss.seed = seed;
       ss.duration_s = duration_s;
+      ss.corner_transition_s = corner_transition_s;
       sim = std::make_unique<vmpp_sim::Simulator>(ss);
     }
     const std::size_t n = sim ? sim->scanCount() : seq.scan_files.size();

@@ -1,11 +1,15 @@
 // vmpp examples — smooth ground-truth trajectory for the simulator: a closed path of straight
-// segments joined by circular arcs (corners rounded with radius r), travelled at a speed that ramps up
-// smoothly after a static interval, with a small vertical bob and roll/pitch sway so that all six
-// degrees of freedom and the IMU are excited. Body velocity, angular rate and acceleration come from
+// segments joined by corners of radius r, each entered and left along a clothoid (Euler spiral) over
+// which the curvature ramps linearly between 0 and 1/r, travelled at a speed that ramps up smoothly
+// after a static interval, with a small vertical bob and roll/pitch sway so that all six degrees of
+// freedom and the IMU are excited. The clothoids keep the yaw rate and the lateral acceleration
+// continuous; with transition_m = 0 each corner is a circular arc, whose yaw rate steps from 0 to v/r
+// at once (an infinite angular acceleration, which no vehicle or walker makes). Body velocity, angular rate and acceleration come from
 // central differences of the analytic pose (step 1 ms: error ~1e-7 of the value, far below sensor
 // noise).
 #pragma once
 
+#include <algorithm>
 #include <cmath>
 #include <stdexcept>
 #include <vector>
@@ -18,7 +22,11 @@ inline constexpr double kPi = 3.14159265358979323846;
 
 struct TrajectorySettings {
   std::vector<Eigen::Vector2d> waypoints;  ///< corners of the closed path (x, y), m; ≥ 3
-  double corner_radius_m = 2.0;
+  double corner_radius_m = 2.0;            ///< radius of the corner's middle (and tightest) part
+  /// Length of the clothoid at each end of a corner, m: the curvature ramps from 0 to 1/r over it, so
+  /// the yaw rate ramps to v/r in transition_m / v seconds. 0: circular arcs. At most r times the
+  /// corner's turn (then the corner is two clothoids and no arc).
+  double transition_m = 0.0;
   double height_m = 1.0;                   ///< sensor height above z = 0
   double speed_mps = 1.5;
   double static_s = 2.0;                   ///< standing still at the start (IMU initialisation)
@@ -35,13 +43,24 @@ class GroundTruthTrajectory {
     if (n < 3) throw std::invalid_argument("TrajectorySettings::waypoints needs at least 3 corners");
     if (!(s.speed_mps > 0) || !(s.corner_radius_m > 0) || !(s.laps > 0))
       throw std::invalid_argument("TrajectorySettings: speed, corner radius and laps must be > 0");
+    if (!(s.transition_m >= 0) || !std::isfinite(s.transition_m))
+      throw std::invalid_argument("TrajectorySettings: transition_m must be finite and >= 0");
     // Each corner i: tangent points on the incoming and outgoing edges at distance d from the corner.
     for (std::size_t i = 0; i < n; ++i) {
       const Eigen::Vector2d prev = s.waypoints[(i + n - 1) % n], c = s.waypoints[i], next = s.waypoints[(i + 1) % n];
       const Eigen::Vector2d u_in = (c - prev).normalized(), u_out = (next - c).normalized();
       const double turn = std::atan2(u_in.x() * u_out.y() - u_in.y() * u_out.x(), u_in.dot(u_out));
-      const double d = s.corner_radius_m * std::tan(std::abs(turn) / 2);
       Corner k;
+      k.theta = std::abs(turn);
+      k.r = s.corner_radius_m;
+      k.L = std::min(s.transition_m, k.r * k.theta);
+      k.Lc = k.r * k.theta - k.L;
+      k.length = k.L > 0 ? 2 * k.L + k.Lc : k.r * k.theta;
+      if (k.L > 0) k.tabulate();
+      // The corner is symmetric about the bisector, so its end lies at d (1 + cos θ, sin θ) from its
+      // start in the frame of the incoming edge, d being the distance of both ends from the waypoint.
+      const double d = k.L > 0 ? k.localPosition(k.length).x() / (1 + std::cos(k.theta))
+                               : s.corner_radius_m * std::tan(k.theta / 2);
       k.start = c - d * u_in;
       k.end = c + d * u_out;
       k.turn = turn;
@@ -54,11 +73,14 @@ class GroundTruthTrajectory {
     for (std::size_t i = 0; i < n; ++i) {
       const Corner& k = corners_[i];
       const Corner& nk = corners_[(i + 1) % n];
-      Segment arc{true, i, length_, s.corner_radius_m * std::abs(k.turn)};
+      Segment arc{true, i, length_, k.length};
       length_ += arc.length;
       segs_.push_back(arc);
+      // The corners' ends overlap where the straight between them would run backwards.
+      const Eigen::Vector2d edge = s.waypoints[(i + 1) % n] - s.waypoints[i];
       Segment line{false, i, length_, (nk.start - k.end).norm()};
-      if (line.length < 0) throw std::invalid_argument("TrajectorySettings: corner radius too large for the path");
+      if ((nk.start - k.end).dot(edge) < 0)
+        throw std::invalid_argument("TrajectorySettings: corner radius or transition too long for the path");
       length_ += line.length;
       segs_.push_back(line);
     }
@@ -99,7 +121,12 @@ class GroundTruthTrajectory {
     const double w = u - g.begin;
     Eigen::Vector2d xy;
     double heading;
-    if (g.arc) {
+    if (g.arc && k.L > 0) {
+      const double sign = k.turn > 0 ? 1.0 : -1.0;
+      heading = k.heading_in + sign * k.heading(w);
+      const Eigen::Vector2d q = k.localPosition(w);
+      xy = k.start + Eigen::Rotation2Dd(k.heading_in) * Eigen::Vector2d(q.x(), sign * q.y());
+    } else if (g.arc) {
       const double sign = k.turn > 0 ? 1.0 : -1.0;
       const double phi = sign * w / s_.corner_radius_m;
       heading = k.heading_in + phi;
@@ -143,6 +170,51 @@ class GroundTruthTrajectory {
   struct Corner {
     Eigen::Vector2d start, end, centre;
     double turn = 0, heading_in = 0;
+    double theta = 0, r = 1, L = 0, Lc = 0, length = 0;  ///< |turn|, radius, clothoid and arc lengths
+    /// Heading change ψ(w) after w metres into the corner (turning left): the curvature w / (r L) on
+    /// the entry clothoid, 1/r on the arc, and the mirror image on the exit.
+    double heading(double w) const {
+      if (w <= L) return w * w / (2 * r * L);
+      if (w <= L + Lc) return L / (2 * r) + (w - L) / r;
+      const double v = length - w;
+      return theta - v * v / (2 * r * L);
+    }
+    /// Position after w metres, in the frame of the corner's start (x along the incoming edge, y to
+    /// the inside of the turn): ∫₀ʷ (cos ψ, sin ψ) ds, from the tabulated node below w plus a 5-point
+    /// Gauss–Legendre rule on the rest (error ~1e-15 m, so that central differences of the pose give
+    /// the IMU its acceleration as they do on straights and arcs).
+    Eigen::Vector2d localPosition(double w) const {
+      w = std::clamp(w, 0.0, length);
+      const std::size_t j = std::min(nodes.size() - 1, static_cast<std::size_t>(w / kNodeStep));
+      return nodes[j] + integral(static_cast<double>(j) * kNodeStep, w);
+    }
+    void tabulate() {
+      nodes.assign(1, Eigen::Vector2d::Zero());
+      for (std::size_t j = 0; static_cast<double>(j + 1) * kNodeStep <= length; ++j)
+        nodes.push_back(nodes.back() + integral(static_cast<double>(j) * kNodeStep, static_cast<double>(j + 1) * kNodeStep));
+    }
+    /// ∫ₐᵇ (cos ψ, sin ψ) ds for b − a ≤ kNodeStep, split where the curvature has a kink.
+    Eigen::Vector2d integral(double a, double b) const {
+      static constexpr double kX[5] = {-0.9061798459386640, -0.5384693101056831, 0.0, 0.5384693101056831,
+                                       0.9061798459386640};
+      static constexpr double kW[5] = {0.2369268850561891, 0.4786286704993665, 0.5688888888888889,
+                                       0.4786286704993665, 0.2369268850561891};
+      Eigen::Vector2d p = Eigen::Vector2d::Zero();
+      const double cuts[3] = {L, L + Lc, b};
+      for (const double c : cuts) {
+        const double e = std::min(c, b);
+        if (e <= a) continue;
+        const double h = e - a;
+        for (int q = 0; q < 5; ++q) {
+          const double psi = heading(a + 0.5 * h * (1 + kX[q]));
+          p += 0.5 * h * kW[q] * Eigen::Vector2d(std::cos(psi), std::sin(psi));
+        }
+        a = e;
+      }
+      return p;
+    }
+    static constexpr double kNodeStep = 0.05;
+    std::vector<Eigen::Vector2d> nodes;  ///< localPosition at multiples of kNodeStep
   };
   struct Segment {
     bool arc;

@@ -64,6 +64,11 @@ struct SimSettings {
   Eigen::Isometry3d T_body_lidar = Eigen::Translation3d(0.05, 0.0, 0.10) * Eigen::Isometry3d::Identity();
   double duration_s = 0;  ///< 0: the whole path
   double laps = 0;        ///< times round the scene's loop; 0: the scene's own (dynamic 2, the others 1)
+  /// Time over which the yaw rate ramps to its value in a corner, s: a clothoid of speed × this at each
+  /// end of every corner of the path (TrajectorySettings::transition_m). 0: circular arcs, whose yaw
+  /// rate steps (the default, and the path every figure of the README was measured on unless it says
+  /// otherwise).
+  double corner_transition_s = 0;
 };
 
 class Simulator {
@@ -176,8 +181,11 @@ class Simulator {
  private:
   static SceneSpec sceneFor(const SimSettings& s) {
     if (!(s.laps >= 0)) throw std::invalid_argument("SimSettings: laps must be >= 0 (0: the scene's own)");
+    if (!(s.corner_transition_s >= 0) || !std::isfinite(s.corner_transition_s))
+      throw std::invalid_argument("SimSettings: corner_transition_s must be finite and >= 0");
     SceneSpec spec = makeScene(s.scene, s.seed);
     if (s.laps > 0) spec.path.laps = s.laps;
+    spec.path.transition_m = s.corner_transition_s * spec.path.speed_mps;
     return spec;
   }
 
