@@ -14,9 +14,11 @@ with --plot a PNG (python3-matplotlib).
       --scene corridor --lidar rosette --seeds 1-24 --out campaign \\
       --config default= --config no-retry="--retry-inlier-ratio 0" --plot campaign/ate.png
 
-Each run is `APP --scene S --lidar L --seed N --summary FILE COMMON CONFIG`; a run that exits
-non-zero or writes no summary is reported with its log and makes the script exit with 1.
-Standard library only, but for --plot.
+Each run is `APP --scene S --lidar L --seed N --summary FILE COMMON CONFIG`, started in a scratch
+folder of its own that is removed after it (vmpp_lio writes its trajectory, map and plot to the
+working folder, and runs side by side would overwrite each other's), so give any path in COMMON
+or CONFIG as an absolute one. A run that exits non-zero or writes no summary is reported with its
+log and makes the script exit with 1. Standard library only, but for --plot.
 """
 import argparse
 import csv
@@ -26,6 +28,7 @@ import os
 import shlex
 import subprocess
 import sys
+import tempfile
 import time
 from concurrent.futures import ThreadPoolExecutor, as_completed
 
@@ -153,14 +156,17 @@ def main():
     lidars = a.lidar or ["spinning"]
     os.makedirs(a.out, exist_ok=True)
 
+    # The runs start in scratch folders, so the program is named by an absolute path (a bare name is
+    # looked up on PATH as before).
+    app = os.path.abspath(a.app) if os.sep in a.app else a.app
     runs = []  # (config, scene, lidar, seed, argv, summary path, log path)
     for name, extra in configs:
         os.makedirs(os.path.join(a.out, name), exist_ok=True)
         for scene in a.scene:
             for lidar in lidars:
                 for seed in a.seeds:
-                    stem = os.path.join(a.out, name, f"{scene}_{lidar}_s{seed}")
-                    argv = [a.app, "--scene", scene, "--lidar", lidar, "--seed", str(seed), "--summary",
+                    stem = os.path.abspath(os.path.join(a.out, name, f"{scene}_{lidar}_s{seed}"))
+                    argv = [app, "--scene", scene, "--lidar", lidar, "--seed", str(seed), "--summary",
                             stem + ".json"] + common + extra
                     runs.append((name, scene, lidar, seed, argv, stem + ".json", stem + ".log"))
 
@@ -173,7 +179,8 @@ def main():
         with open(log, "w") as f:
             f.write(" ".join(shlex.quote(x) for x in argv) + "\n")
             f.flush()
-            rc = subprocess.run(argv, stdout=f, stderr=subprocess.STDOUT).returncode
+            with tempfile.TemporaryDirectory(prefix="sim_campaign_") as scratch:
+                rc = subprocess.run(argv, stdout=f, stderr=subprocess.STDOUT, cwd=scratch).returncode
         return r, rc, False
 
     results = {}  # (config, scene, lidar, seed) -> summary dict or None

@@ -3,14 +3,21 @@
 # (--retry-inlier-ratio 0.8 is the default), so the paired comparison must find every seed equal;
 # it must write one CSV row per run and the PNG. --standstill off: the corridor stands still for its
 # first 2 s, and with the standstill test every scan of the first second would be static (ATE 0).
-# The runs must align.
+# The runs must align. The script runs from DIR with --out relative to it; the second configuration
+# also writes each run's trajectory to a relative path, which must land in the run's scratch folder,
+# not in DIR (where runs side by side would overwrite each other's).
 file(REMOVE_RECURSE "${DIR}")
+file(MAKE_DIRECTORY "${DIR}")
 execute_process(COMMAND ${PY} ${SCRIPT} --app ${APP} --scene corridor --seeds 1-2 --common-args "--duration 1 --standstill off"
-                        --config "plain=" --config "spelt=--retry-inlier-ratio 0.8" --out ${DIR} --plot ${DIR}/ate.png
-                RESULT_VARIABLE rc OUTPUT_VARIABLE out ERROR_VARIABLE err)
+                        --config "plain=" --config "spelt=--retry-inlier-ratio 0.8 --out traj.tum" --out runs --plot runs/ate.png
+                WORKING_DIRECTORY "${DIR}" RESULT_VARIABLE rc OUTPUT_VARIABLE out ERROR_VARIABLE err)
 if(rc)
   message(FATAL_ERROR "sim_campaign.py exited ${rc}:\n${out}\n${err}")
 endif()
+if(EXISTS "${DIR}/traj.tum")
+  message(FATAL_ERROR "a run wrote its --out traj.tum into the folder sim_campaign.py was started from")
+endif()
+set(DIR "${DIR}/runs")
 if(NOT out MATCHES "\\| plain \\| corridor \\| spinning \\| 2 \\| 2 \\| 0\\.00[0-9]+ \\[-\\]")
   message(FATAL_ERROR "no summary row for 'plain' with 2 runs, both tracked:\n${out}")
 endif()
