@@ -4,6 +4,9 @@
 #include <cmath>
 #include <limits>
 #include <string>
+#include <vector>
+
+#include <vmpp/core/so3.hpp>
 
 #include "sim/ground_truth_trajectory.hpp"
 #include "sim/scenes.hpp"
@@ -119,4 +122,48 @@ TEST_CASE("GroundTruthTrajectory: corner transitions are validated", "[sim][traj
   path.transition_m = 0.75;
   CHECK(vmpp_sim::Simulator(sim).trajectory().loopLength() == vmpp_sim::GroundTruthTrajectory(path).loopLength());
   CHECK(vmpp_sim::Simulator(sim).trajectory().loopLength() < vmpp_sim::Simulator(vmpp_sim::SimSettings{}).trajectory().loopLength());
+}
+
+TEST_CASE("Simulator: a noise-free IMU integrated through ramped corners follows the path", "[sim][trajectory]") {
+  // Strapdown of the simulator's own 200 Hz samples (noise and biases zero) from the true state at
+  // 5 s through the corridor's first corner to 30 s: rates by the trapezoid rule, velocity and
+  // position by the samples' accelerations in the world frame. Measured: 0.00054° and 2.3 mm at
+  // worst with the 0.5 s ramp; 0.38° and 8.9 cm with the arcs, whose yaw-rate step falls between
+  // two samples.
+  const auto strapdown = [](double transition_s, double& worst_deg, double& worst_m) {
+    vmpp_sim::SimSettings s;
+    s.scene = "corridor";
+    s.corner_transition_s = transition_s;
+    s.gyro_noise_density = s.acc_noise_density = s.gyro_bias_walk = s.acc_bias_walk = 0;
+    s.gyro_bias0.setZero();
+    s.acc_bias0.setZero();
+    s.duration_s = 30;
+    vmpp_sim::Simulator sim(s);
+    const std::vector<vmpp_sim::ImuSample> imu = sim.imu();
+    const vmpp_sim::GroundTruthTrajectory& tr = sim.trajectory();
+    std::size_t k = 0;
+    while (imu[k].t < 5.0) ++k;
+    Eigen::Matrix3d R = tr.pose(imu[k].t).linear();
+    Eigen::Vector3d p = tr.pose(imu[k].t).translation(), v = tr.velocityWorld(imu[k].t);
+    worst_deg = worst_m = 0;
+    for (; k + 1 < imu.size(); ++k) {
+      const double dt = imu[k + 1].t - imu[k].t;
+      const Eigen::Vector3d w = 0.5 * (imu[k].gyro_radps + imu[k + 1].gyro_radps);
+      const Eigen::Matrix3d R1 = R * vmpp::so3Exp(Eigen::Vector3d(w * dt));
+      const Eigen::Vector3d a0 = R * imu[k].acc_mps2 + s.gravity_world, a1 = R1 * imu[k + 1].acc_mps2 + s.gravity_world;
+      p += v * dt + (a0 / 3 + a1 / 6) * dt * dt;
+      v += 0.5 * (a0 + a1) * dt;
+      R = R1;
+      const Eigen::Isometry3d T = tr.pose(imu[k + 1].t);
+      worst_deg = std::max(worst_deg, Eigen::AngleAxisd(T.linear().transpose() * R).angle() * 180 / vmpp_sim::kPi);
+      worst_m = std::max(worst_m, (T.translation() - p).norm());
+    }
+  };
+  double ramp_deg, ramp_m, arcs_deg, arcs_m;
+  strapdown(0.5, ramp_deg, ramp_m);
+  strapdown(0.0, arcs_deg, arcs_m);
+  INFO("ramp " << ramp_deg << " deg, " << ramp_m << " m; arcs " << arcs_deg << " deg, " << arcs_m << " m");
+  CHECK(ramp_deg < 0.005);
+  CHECK(ramp_m < 0.01);
+  CHECK(arcs_deg > 10 * ramp_deg);
 }
