@@ -1,12 +1,12 @@
 // vmpp examples — smooth ground-truth trajectory for the simulator: a closed path of straight
-// segments joined by corners of radius r, each entered and left along a clothoid (Euler spiral) over
-// which the curvature ramps linearly between 0 and 1/r, travelled at a speed that ramps up smoothly
-// after a static interval, with a small vertical bob and roll/pitch sway so that all six degrees of
-// freedom and the IMU are excited. The clothoids keep the yaw rate and the lateral acceleration
-// continuous; with transition_m = 0 each corner is a circular arc, whose yaw rate steps from 0 to v/r
-// at once (an infinite angular acceleration, which no vehicle or walker makes). Body velocity, angular rate and acceleration come from
-// central differences of the analytic pose (step 1 ms: error ~1e-7 of the value, far below sensor
-// noise).
+// segments joined by corners of radius r, travelled at a speed that ramps up smoothly after a static
+// interval, with a small vertical bob and roll/pitch sway so that all six degrees of freedom and the
+// IMU are excited. A corner is a circular arc (transition_m = 0, the default), whose yaw rate steps
+// from 0 to v/r at once, an infinite angular acceleration that no vehicle or walker makes; or it is
+// entered and left along a clothoid (Euler spiral) over which the curvature ramps linearly between 0
+// and 1/r, which keeps the yaw rate and the lateral acceleration continuous. Body velocity, angular
+// rate and acceleration come from central differences of the analytic pose (step 1 ms: error ~1e-7
+// of the value, far below sensor noise).
 #pragma once
 
 #include <algorithm>
@@ -190,8 +190,10 @@ class GroundTruthTrajectory {
     }
     void tabulate() {
       nodes.assign(1, Eigen::Vector2d::Zero());
-      for (std::size_t j = 0; static_cast<double>(j + 1) * kNodeStep <= length; ++j)
-        nodes.push_back(nodes.back() + integral(static_cast<double>(j) * kNodeStep, static_cast<double>(j + 1) * kNodeStep));
+      for (std::size_t j = 0; static_cast<double>(j + 1) * kNodeStep <= length; ++j) {
+        const double a = static_cast<double>(j) * kNodeStep, b = static_cast<double>(j + 1) * kNodeStep;
+        nodes.push_back(nodes.back() + integral(a, b));
+      }
     }
     /// ∫ₐᵇ (cos ψ, sin ψ) ds for b − a ≤ kNodeStep, split where the curvature has a kink.
     Eigen::Vector2d integral(double a, double b) const {

@@ -22,9 +22,11 @@ struct PathExtremes {
   std::size_t on_straight = 0;  ///< poses that head along an edge
 };
 
-// Samples the path every 2 ms while it cruises (the speed ramps add jerk of their own). The scenes' paths are axis-aligned rectangles from
-// (0, 0) to (X, Y), so a pose on a straight heads along ±x or ±y and lies on y ∈ {0, Y} or x ∈ {0, X}.
-PathExtremes sample(const vmpp_sim::TrajectorySettings& s, const vmpp_sim::GroundTruthTrajectory& tr, double X, double Y) {
+// Samples the path every 2 ms while it cruises (the speed ramps add jerk of their own). The scenes'
+// paths are axis-aligned rectangles from (0, 0) to (X, Y), so a pose on a straight heads along ±x or
+// ±y and lies on y ∈ {0, Y} or x ∈ {0, X}.
+PathExtremes sample(const vmpp_sim::TrajectorySettings& s, const vmpp_sim::GroundTruthTrajectory& tr, double X,
+                    double Y) {
   PathExtremes e;
   const double dt = 0.002;
   const double t_begin = s.static_s + s.ramp_s, t_end = tr.duration() - 1.0 - s.ramp_s;
@@ -44,7 +46,8 @@ PathExtremes sample(const vmpp_sim::TrajectorySettings& s, const vmpp_sim::Groun
     ++e.on_straight;
     const Eigen::Vector3d p = T.translation();
     const bool along_x = std::abs(std::sin(heading)) < 0.5;
-    const double off = along_x ? std::min(std::abs(p.y()), std::abs(p.y() - Y)) : std::min(std::abs(p.x()), std::abs(p.x() - X));
+    const double off = along_x ? std::min(std::abs(p.y()), std::abs(p.y() - Y))
+                               : std::min(std::abs(p.x()), std::abs(p.x() - X));
     e.off_straight = std::max(e.off_straight, off);
   }
   return e;
@@ -121,7 +124,8 @@ TEST_CASE("GroundTruthTrajectory: corner transitions are validated", "[sim][traj
   vmpp_sim::TrajectorySettings path = vmpp_sim::makeScene("corridor", 1).path;
   path.transition_m = 0.75;
   CHECK(vmpp_sim::Simulator(sim).trajectory().loopLength() == vmpp_sim::GroundTruthTrajectory(path).loopLength());
-  CHECK(vmpp_sim::Simulator(sim).trajectory().loopLength() < vmpp_sim::Simulator(vmpp_sim::SimSettings{}).trajectory().loopLength());
+  CHECK(vmpp_sim::Simulator(sim).trajectory().loopLength() <
+        vmpp_sim::Simulator(vmpp_sim::SimSettings{}).trajectory().loopLength());
 }
 
 TEST_CASE("Simulator: a noise-free IMU integrated through ramped corners follows the path", "[sim][trajectory]") {
