@@ -50,8 +50,7 @@ int main(int argc, char** argv) {
   app.add_option("--duration", duration_s, "simulate only the first seconds (0: whole path)")->check(CLI::NonNegativeNumber);
   app.add_option("--laps", laps, "times round the scene's loop (0: the scene's own: dynamic 2, others 1)")
       ->check(CLI::NonNegativeNumber);
-  app.add_option("--corner-transition", corner_transition_s,
-                 "seconds over which the yaw rate ramps to its value in a corner, along a clothoid at each end (0: circular arcs, whose yaw rate steps)")
+  app.add_option("--corner-transition", corner_transition_s, vmpp_sim::kCornerTransitionHelp)
       ->check(CLI::NonNegativeNumber);
   app.add_option("--kitti", kitti_dir, "read a sequence written by vmpp_sim instead of simulating");
   app.add_option("--out", out_path, "estimated trajectory (TUM)");

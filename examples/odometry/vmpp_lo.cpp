@@ -62,8 +62,7 @@ int main(int argc, char** argv) {
   app.add_option("--duration", duration_s, "simulate only the first seconds (0: the whole path)")
       ->check(CLI::NonNegativeNumber)
       ->needs(scene_opt);
-  app.add_option("--corner-transition", corner_transition_s,
-                 "seconds over which the yaw rate ramps to its value in a corner, along a clothoid at each end (0: circular arcs, whose yaw rate steps)")
+  app.add_option("--corner-transition", corner_transition_s, vmpp_sim::kCornerTransitionHelp)
       ->check(CLI::NonNegativeNumber)
       ->needs(scene_opt);
   app.add_option("--deskew-passes", deskew_passes,

@@ -71,6 +71,12 @@ struct SimSettings {
   double corner_transition_s = 0;
 };
 
+/// The command-line help of SimSettings::corner_transition_s (--corner-transition in vmpp_sim,
+/// vmpp_lo and vmpp_lio).
+inline constexpr char kCornerTransitionHelp[] =
+    "seconds over which the yaw rate ramps to its value in a corner, along a clothoid at each end (0: circular "
+    "arcs, whose yaw rate steps)";
+
 class Simulator {
  public:
   explicit Simulator(const SimSettings& s) : s_(s), spec_(sceneFor(s)), traj_(spec_.path), rng_(s.seed) {

@@ -22,8 +22,7 @@ int main(int argc, char** argv) {
   app.add_option("--duration", s.duration_s, "only the first seconds (0: the whole path)")->check(CLI::NonNegativeNumber);
   app.add_option("--laps", s.laps, "times round the scene's loop (0: the scene's own: dynamic 2, others 1)")
       ->check(CLI::NonNegativeNumber);
-  app.add_option("--corner-transition", s.corner_transition_s,
-                 "seconds over which the yaw rate ramps to its value in a corner, along a clothoid at each end (0: circular arcs, whose yaw rate steps)")
+  app.add_option("--corner-transition", s.corner_transition_s, vmpp_sim::kCornerTransitionHelp)
       ->check(CLI::NonNegativeNumber);
   app.add_option("--range-noise", s.range_stddev_m, "range noise sigma, m")->check(CLI::NonNegativeNumber);
   CLI11_PARSE(app, argc, argv);
