@@ -115,17 +115,17 @@ class Simulator {
       out.dt_s.push_back(static_cast<float>(dt));
     };
     if (s_.lidar == LidarType::kSpinning) {
-      const int beams = 32, azimuths = 1024;
+      constexpr int beams = kSpinningBeams, azimuths = kSpinningAzimuths;
       double cos_el[beams], sin_el[beams];
       for (int b = 0; b < beams; ++b) {
-        const double el = (-25.0 + 40.0 * b / (beams - 1)) * kPi / 180.0;
+        const double el = spinningElevation(b);
         cos_el[b] = std::cos(el);
         sin_el[b] = std::sin(el);
       }
       std::vector<int> fan_cyls;
       for (int a = 0; a < azimuths; ++a) {
-        const double dt = s_.scan_period_s * a / azimuths;
-        const double az = 2 * kPi * a / azimuths, cos_az = std::cos(az), sin_az = std::sin(az);
+        const double dt = spinningFiringTime(a, s_.scan_period_s);
+        const double az = spinningAzimuth(a), cos_az = std::cos(az), sin_az = std::sin(az);
         const Eigen::Isometry3d T_wl = poseAt(dt);
         // The 32 beams of an azimuth fan out in a nearly vertical plane: test each cylinder once
         // against the fan's horizontal directions (Scene::cullFan), not once per beam. A fan wider
@@ -148,17 +148,58 @@ class Simulator {
         for (int b = 0; b < beams; ++b) shoot(dt, T_wl, dir_lidar[b], beam_cyls);
       }
     } else {
-      const int n = 20000;
-      const double half_fov = 35.0 * kPi / 180.0, w1 = 2 * kPi * 61.3, w2 = -2 * kPi * 43.7;
-      for (int i = 0; i < n; ++i) {
-        const double dt = s_.scan_period_s * i / n;
-        const double t = out.t_start + dt;
-        const double ay = half_fov * 0.5 * (std::cos(w1 * t) + std::cos(w2 * t));
-        const double az = half_fov * 0.5 * (std::sin(w1 * t) + std::sin(w2 * t));
-        shoot(dt, poseAt(dt), Eigen::Vector3d(1.0, std::tan(ay), std::tan(az)).normalized(), cyls);
+      for (int i = 0; i < kRosettePoints; ++i) {
+        const double dt = rosetteFiringTime(i, s_.scan_period_s);
+        shoot(dt, poseAt(dt), rosetteDirection(out.t_start + dt), cyls);
       }
     }
     return out;
+  }
+
+  /// The firing pattern scan() casts, without its noise: each ray's time after the sweep's start and
+  /// its direction in the LiDAR frame, in firing order (the spinning LiDAR's 32 beams of an azimuth
+  /// share a time).
+  struct Ray {
+    double dt_s;
+    Eigen::Vector3d dir_lidar;
+  };
+  std::vector<Ray> rays(std::size_t k) const {
+    const double t_start = double(k) * s_.scan_period_s;
+    std::vector<Ray> out;
+    if (s_.lidar == LidarType::kSpinning) {
+      out.reserve(std::size_t(kSpinningBeams) * kSpinningAzimuths);
+      for (int a = 0; a < kSpinningAzimuths; ++a) {
+        const double az = spinningAzimuth(a), cos_az = std::cos(az), sin_az = std::sin(az);
+        for (int b = 0; b < kSpinningBeams; ++b) {
+          const double el = spinningElevation(b), cos_el = std::cos(el);
+          out.push_back({spinningFiringTime(a, s_.scan_period_s), Eigen::Vector3d(cos_el * cos_az, cos_el * sin_az, std::sin(el))});
+        }
+      }
+    } else {
+      out.reserve(kRosettePoints);
+      for (int i = 0; i < kRosettePoints; ++i) {
+        const double dt = rosetteFiringTime(i, s_.scan_period_s);
+        out.push_back({dt, rosetteDirection(t_start + dt)});
+      }
+    }
+    return out;
+  }
+
+  /// The spinning LiDAR: beams from −25° to +15°, azimuth a of kSpinningAzimuths fired at a/azimuths
+  /// of the period.
+  static constexpr int kSpinningBeams = 32, kSpinningAzimuths = 1024;
+  static double spinningElevation(int beam) { return (-25.0 + 40.0 * beam / (kSpinningBeams - 1)) * kPi / 180.0; }
+  static double spinningAzimuth(int a) { return 2 * kPi * a / kSpinningAzimuths; }
+  static double spinningFiringTime(int a, double period_s) { return period_s * a / kSpinningAzimuths; }
+  /// The rosette: kRosettePoints per sweep at even times; the direction at absolute time t from two
+  /// counter-rotating prisms (61.3 and −43.7 turns per second) within a 70° circular field.
+  static constexpr int kRosettePoints = 20000;
+  static double rosetteFiringTime(int i, double period_s) { return period_s * i / kRosettePoints; }
+  static Eigen::Vector3d rosetteDirection(double t) {
+    const double half_fov = 35.0 * kPi / 180.0, w1 = 2 * kPi * 61.3, w2 = -2 * kPi * 43.7;
+    const double ay = half_fov * 0.5 * (std::cos(w1 * t) + std::cos(w2 * t));
+    const double az = half_fov * 0.5 * (std::sin(w1 * t) + std::sin(w2 * t));
+    return Eigen::Vector3d(1.0, std::tan(ay), std::tan(az)).normalized();
   }
 
   /// All IMU samples over [0, duration], bias random walk included.
