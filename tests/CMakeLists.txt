@@ -46,7 +46,7 @@ vmpp_add_test(vmpp_test_examples examples/test_ply_reader.cpp examples/test_pcd_
               examples/test_ieskf.cpp examples/test_voxel_grid.cpp examples/test_lidar_odometry.cpp
               examples/test_sweep_aligner.cpp examples/test_registration_skew.cpp examples/test_pose_prior.cpp
               examples/test_shared_plane_covariance.cpp examples/test_standstill_detector.cpp
-              examples/test_ground_truth_trajectory.cpp)
+              examples/test_ground_truth_trajectory.cpp examples/test_sweep_observability.cpp)
 target_include_directories(vmpp_test_examples PRIVATE ${PROJECT_SOURCE_DIR}/examples)
 target_link_libraries(vmpp_test_examples PRIVATE vmpp_odometry)
 file(MAKE_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR}/scratch)
@@ -258,6 +258,17 @@ foreach(_case "imu|bad_imu|imu.csv: line 3 does not hold 7 numbers"
 endforeach()
 add_test(NAME vmpp_lio_bad_option COMMAND ${CMAKE_COMMAND} "-DCMD=$<TARGET_FILE:vmpp_lio>;--scene;moon"
                                           "-DEXPECT=--scene: moon not in" -P ${CMAKE_CURRENT_SOURCE_DIR}/cmake/expect_failure.cmake)
+
+# vmpp_sim --observability: the rosette corridor's first corner leaves scans 129-132 with a
+# direction no sweep fixes (the position along the new leg; test_sweep_observability.cpp checks
+# which), every earlier scan none; without --out or --observability it says what it needs.
+add_test(NAME vmpp_sim_observability COMMAND vmpp_sim --scene corridor --lidar rosette --duration 14
+                                             --observability ${_sim}/observability.csv)
+set_tests_properties(vmpp_sim_observability PROPERTIES
+                     PASS_REGULAR_EXPRESSION "observability.csv: 140 scans, 4 with a direction no sweep of returns fixes: 129-132\n")
+add_test(NAME vmpp_sim_needs_output COMMAND ${CMAKE_COMMAND} "-DCMD=$<TARGET_FILE:vmpp_sim>;--scene;corridor"
+                                            "-DEXPECT=give --out DIR .the sequence., --observability FILE.csv, or both"
+                                            -P ${CMAKE_CURRENT_SOURCE_DIR}/cmake/expect_failure.cmake)
 
 # Tests on real recorded data: one ctest per dataset, skipped (exit 77) when the folder is absent.
 add_executable(vmpp_test_realdata $<TARGET_OBJECTS:vmpp_realdata_main> $<TARGET_OBJECTS:vmpp_catch_impl> realdata/test_registration_pair.cpp
