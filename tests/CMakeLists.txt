@@ -266,6 +266,13 @@ add_test(NAME vmpp_sim_observability COMMAND vmpp_sim --scene corridor --lidar r
                                              --observability ${_sim}/observability.csv)
 set_tests_properties(vmpp_sim_observability PROPERTIES
                      PASS_REGULAR_EXPRESSION "observability.csv: 140 scans, 4 with a direction no sweep of returns fixes: 129-132\n")
+if(EXISTS /usr/bin/python3)
+  add_test(NAME vmpp_sim_observability_plot
+           COMMAND ${CMAKE_COMMAND} -DSIM=$<TARGET_FILE:vmpp_sim> -DLO=$<TARGET_FILE:vmpp_lo>
+                   -DSCRIPT=${PROJECT_SOURCE_DIR}/examples/sim/plot_observability.py
+                   -DDIR=${CMAKE_CURRENT_BINARY_DIR}/observability_plot
+                   -P ${CMAKE_CURRENT_SOURCE_DIR}/cmake/check_observability_plot.cmake)
+endif()
 add_test(NAME vmpp_sim_needs_output COMMAND ${CMAKE_COMMAND} "-DCMD=$<TARGET_FILE:vmpp_sim>;--scene;corridor"
                                             "-DEXPECT=give --out DIR .the sequence., --observability FILE.csv, or both"
                                             -P ${CMAKE_CURRENT_SOURCE_DIR}/cmake/expect_failure.cmake)

@@ -4,6 +4,7 @@
 //
 //   vmpp_sim --scene corridor --lidar spinning --out DIR [--seed N] [--duration S]
 //   vmpp_sim --scene corridor --lidar rosette --observability FILE.csv [--observability-leaf 0.3]
+//            [--observability-plot FILE.png]
 #include <cstdio>
 #include <fstream>
 #include <string>
@@ -11,6 +12,7 @@
 
 #include <CLI/CLI.hpp>
 
+#include "odometry/app_support.hpp"
 #include "sim/sequence_io.hpp"
 #include "sim/sweep_observability.hpp"
 
@@ -76,8 +78,17 @@ int main(int argc, char** argv) {
       ->check(CLI::NonNegativeNumber);
   app.add_option("--corner-transition", s.corner_transition_s, vmpp_sim::kCornerTransitionHelp)
       ->check(CLI::NonNegativeNumber);
+  std::string observability_plot;
+  app.add_option("--observability-plot", observability_plot,
+                 "with --observability: plot the bounds per sweep, the unobserved sweeps shaded "
+                 "(examples/sim/plot_observability.py, /usr/bin/python3 with python3-matplotlib; the script also "
+                 "sets an odometry's error against them)");
   app.add_option("--range-noise", s.range_stddev_m, "range noise sigma, m")->check(CLI::NonNegativeNumber);
   CLI11_PARSE(app, argc, argv);
+  if (!observability_plot.empty() && observability.empty()) {
+    std::fprintf(stderr, "vmpp_sim: --observability-plot needs --observability FILE.csv\n");
+    return 2;
+  }
   if (out.empty() && observability.empty()) {
     std::fprintf(stderr, "vmpp_sim: give --out DIR (the sequence), --observability FILE.csv, or both\n");
     return 2;
@@ -92,7 +103,18 @@ int main(int argc, char** argv) {
       std::fprintf(stderr, "\n[vmpp_sim] wrote %s: %zu scans, %.1f s, route %.1f m\n", out.c_str(), sim.scanCount(),
                    sim.duration(), sim.trajectory().loopLength() * 1.0);
     }
-    if (!observability.empty()) writeObservability(sim, obs_settings, observability);
+    if (!observability.empty()) {
+      writeObservability(sim, obs_settings, observability);
+      if (!observability_plot.empty()) {
+        std::string command;
+        if (vmpp_examples::runPython(std::string(VMPP_EXAMPLES_DIR) + "/sim/plot_observability.py",
+                                     {observability, observability_plot}, command) != 0) {
+          std::fprintf(stderr, "vmpp_sim: the plot failed: %s\n", command.c_str());
+          return 1;
+        }
+        std::fprintf(stderr, "[vmpp_sim] plot: %s\n", observability_plot.c_str());
+      }
+    }
     return 0;
   } catch (const std::exception& e) {
     std::fprintf(stderr, "vmpp_sim: %s\n", e.what());
