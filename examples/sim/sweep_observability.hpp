@@ -40,7 +40,13 @@ struct ObservabilitySettings {
   /// Angle between a ray and each of the probe rays that find its surface's normal, rad.
   double probe_step_rad = 2e-4;
   /// A third probe further off the plane of the ray and the first two probes than this fraction
-  /// of the range marks an edge; the return is then left out.
+  /// of the range marks an edge; the return is then left out. Strict on purpose: a return whose
+  /// probes straddle an edge gets a tilted normal, and a tilted normal puts information into the
+  /// very directions this measures (a tolerance of a tenth of the probes' spacing found 15 of the
+  /// rosette corridor's 18 unobserved sweeps). On a curved surface of radius ρ the third probe
+  /// leaves the plane by about (r·probe_step)²/(2ρ), so poles and trunks count as edges beyond
+  /// 2ρ·tolerance/probe_step² (a 0.2 m trunk beyond 10 m): there the bound errs on the side of
+  /// less information.
   double edge_tolerance = 1e-6;
   /// A direction whose information is below this fraction of the largest counts as unobservable.
   double unobservable_fraction = 1e-10;
