@@ -164,21 +164,25 @@ class Simulator {
     Eigen::Vector3d dir_lidar;
   };
   std::vector<Ray> rays(std::size_t k) const {
-    const double t_start = double(k) * s_.scan_period_s;
+    return firingPattern(s_.lidar, double(k) * s_.scan_period_s, s_.scan_period_s);
+  }
+  /// The same for any LiDAR type and a sweep starting at t_start_s (the rosette's pattern depends on
+  /// the absolute time).
+  static std::vector<Ray> firingPattern(LidarType lidar, double t_start, double period_s) {
     std::vector<Ray> out;
-    if (s_.lidar == LidarType::kSpinning) {
+    if (lidar == LidarType::kSpinning) {
       out.reserve(std::size_t(kSpinningBeams) * kSpinningAzimuths);
       for (int a = 0; a < kSpinningAzimuths; ++a) {
         const double az = spinningAzimuth(a), cos_az = std::cos(az), sin_az = std::sin(az);
         for (int b = 0; b < kSpinningBeams; ++b) {
           const double el = spinningElevation(b), cos_el = std::cos(el);
-          out.push_back({spinningFiringTime(a, s_.scan_period_s), Eigen::Vector3d(cos_el * cos_az, cos_el * sin_az, std::sin(el))});
+          out.push_back({spinningFiringTime(a, period_s), Eigen::Vector3d(cos_el * cos_az, cos_el * sin_az, std::sin(el))});
         }
       }
     } else {
       out.reserve(kRosettePoints);
       for (int i = 0; i < kRosettePoints; ++i) {
-        const double dt = rosetteFiringTime(i, s_.scan_period_s);
+        const double dt = rosetteFiringTime(i, period_s);
         out.push_back({dt, rosetteDirection(t_start + dt)});
       }
     }

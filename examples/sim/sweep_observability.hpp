@@ -127,14 +127,15 @@ inline std::vector<SurfaceReturn> castReturns(const Scene& scene, const Eigen::I
     const Eigen::Vector3d d3 = (d - eps * e1 - eps * e2).normalized();
     const double r1 = cast(d1), r2 = cast(d2), r3 = cast(d3);
     const Eigen::Vector3d p = r * d;
-    Eigen::Vector3d n = (r1 * d1 - p).cross(r2 * d2 - p);
-    if (!(r1 < max_range_m) || !(r2 < max_range_m) || !(r3 < max_range_m) || !(n.norm() > 0) ||
-        std::abs(n.normalized().dot(r3 * d3 - p)) > s.edge_tolerance * r) {
+    const Eigen::Vector3d chord_normal = (r1 * d1 - p).cross(r2 * d2 - p);
+    const Eigen::Vector3d n = chord_normal.normalized();  // zero when the chords are parallel
+    if (!(r1 < max_range_m) || !(r2 < max_range_m) || !(r3 < max_range_m) || !(chord_normal.norm() > 0) ||
+        std::abs(n.dot(r3 * d3 - p)) > s.edge_tolerance * r) {
       ++edges;
       continue;
     }
     if (s.leaf_m > 0 && !cells.insert(cellOf(p)).second) continue;
-    out.push_back({p, n.normalized(), d, r});
+    out.push_back({p, n, d, r});
   }
   if (returns) *returns = hits;
   if (on_edges) *on_edges = edges;

@@ -66,8 +66,8 @@ int main(int argc, char** argv) {
   vmpp_sim::ObservabilitySettings obs_settings;
   app.add_option("--out", out, "output folder for the sequence");
   app.add_option("--observability", observability,
-                                 "CSV of how well each sweep fixes its pose from the exact scene: the Cramer-Rao bound "
-                                 "of rotation and position, and the directions it leaves unobserved");
+                 "CSV of how well each sweep fixes its pose from the exact scene: the Cramer-Rao bound of rotation "
+                 "and position, and the directions it leaves unobserved");
   app.add_option("--observability-leaf", obs_settings.leaf_m,
                  "with --observability: one return per occupied cell of this edge, as a voxel-grid down-sampler "
                  "keeps (0: every return), m")

@@ -52,28 +52,24 @@ Scene roomScene() {
   return sc;
 }
 
+/// Every `stride`-th group of `group` consecutive rays of a pattern (the spinning LiDAR's 32 beams
+/// of an azimuth are a group).
+std::vector<Simulator::Ray> everyNth(const std::vector<Simulator::Ray>& all, int stride, int group) {
+  std::vector<Simulator::Ray> rays;
+  for (std::size_t i = 0; i < all.size(); ++i)
+    if ((i / std::size_t(group)) % std::size_t(stride) == 0) rays.push_back(all[i]);
+  return rays;
+}
+
 /// The rosette's rays over one 0.1 s sweep from absolute time t0, every `stride`-th.
 std::vector<Simulator::Ray> rosetteRays(double t0, int stride = 1) {
-  std::vector<Simulator::Ray> rays;
-  for (int i = 0; i < Simulator::kRosettePoints; i += stride) {
-    const double dt = Simulator::rosetteFiringTime(i, 0.1);
-    rays.push_back({dt, Simulator::rosetteDirection(t0 + dt)});
-  }
-  return rays;
+  return everyNth(Simulator::firingPattern(vmpp_sim::LidarType::kRosette, t0, 0.1), stride, 1);
 }
 
 /// The spinning LiDAR's rays, every `stride`-th azimuth.
 std::vector<Simulator::Ray> spinningRays(int stride = 1) {
-  std::vector<Simulator::Ray> rays;
-  for (int a = 0; a < Simulator::kSpinningAzimuths; a += stride) {
-    const double az = Simulator::spinningAzimuth(a);
-    for (int b = 0; b < Simulator::kSpinningBeams; ++b) {
-      const double el = Simulator::spinningElevation(b);
-      rays.push_back({Simulator::spinningFiringTime(a, 0.1),
-                      Eigen::Vector3d(std::cos(el) * std::cos(az), std::cos(el) * std::sin(az), std::sin(el))});
-    }
-  }
-  return rays;
+  return everyNth(Simulator::firingPattern(vmpp_sim::LidarType::kSpinning, 0.0, 0.1), stride,
+                  Simulator::kSpinningBeams);
 }
 
 Eigen::Isometry3d poseFromRpy(const Eigen::Vector3d& rpy_rad, const Eigen::Vector3d& t) {
