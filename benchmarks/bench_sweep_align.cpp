@@ -79,55 +79,97 @@ const Fixture& fixture() {
   return f;
 }
 
-// Arg: AlignSettings::shared_plane_errors (1, the default: the covariance of the last iteration
-// counts the errors the residuals of one plane share; 0: H⁻¹).
+// Args: AlignSettings::shared_plane_errors (1, the default: the covariance of the last iteration
+// counts the errors the residuals of one plane share; 0: H⁻¹) and AlignSettings::threads (the
+// workspace keeps them from call to call, as the odometry does; the result is the same for any
+// count).
 void BM_RigidAlign(benchmark::State& state) {
   const Fixture& f = fixture();
   vmpp_examples::AlignSettings settings = f.settings;
   settings.shared_plane_errors = state.range(0) != 0;
-  std::vector<vmpp::PointToPlaneResidual<double>> residuals;
+  settings.threads = static_cast<unsigned>(state.range(1));
+  vmpp_examples::AlignWorkspace workspace;
   vmpp_examples::AlignResult r;
   for (auto _ : state) {
-    r = vmpp_examples::alignToMap(*f.matcher, f.sweep.scan, f.noise, f.T_start_end, settings, residuals);
+    r = vmpp_examples::alignToMap(*f.matcher, f.sweep.scan, f.noise, f.T_start_end, settings, workspace);
     benchmark::DoNotOptimize(r.T_world_body);
   }
   state.counters["points"] = double(f.sweep.scan.size());
   state.counters["residuals"] = double(r.residuals);
   state.counters["iterations"] = r.iterations;
 }
-BENCHMARK(BM_RigidAlign)->ArgName("shared_plane_errors")->Arg(0)->Arg(1)->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_RigidAlign)
+    ->ArgNames({"shared_plane_errors", "threads"})
+    ->Args({0, 1})
+    ->Args({0, 2})
+    ->Args({1, 1})
+    ->Args({1, 2})
+    ->Unit(benchmark::kMillisecond);
 
-// As the odometry calls it: the residual and per-point buffers kept from call to call. Arg as above.
+// One matching pass over the sweep in ChunkedResiduals' chunks (the part of every iteration that
+// the threads share), Arg: threads; against the serial matchAll of the same points.
+void BM_ChunkedMatch(benchmark::State& state) {
+  const Fixture& f = fixture();
+  vmpp_examples::AlignWorkspace workspace;
+  vmpp_examples::WorkerPool* pool = workspace.pool(static_cast<unsigned>(state.range(0)));
+  std::size_t n = 0;
+  for (auto _ : state) {
+    n = workspace.residuals.match(*f.matcher, f.sweep.scan, f.sweep.scan.size(), f.T_start_end, f.noise, nullptr, pool);
+    benchmark::DoNotOptimize(n);
+  }
+  state.counters["residuals"] = double(n);
+}
+BENCHMARK(BM_ChunkedMatch)->ArgName("threads")->Arg(1)->Arg(2)->Unit(benchmark::kMicrosecond);
+
+void BM_SerialMatchAll(benchmark::State& state) {
+  const Fixture& f = fixture();
+  std::vector<vmpp::PointToPlaneResidual<double>> out;
+  for (auto _ : state) {
+    f.matcher->matchAll(f.sweep.scan, f.T_start_end, f.noise, out);
+    benchmark::DoNotOptimize(out.data());
+  }
+  state.counters["residuals"] = double(out.size());
+}
+BENCHMARK(BM_SerialMatchAll)->Unit(benchmark::kMicrosecond);
+
+// As the odometry calls it: the residual and per-point buffers kept from call to call. Args as above.
 void BM_SweepAlign(benchmark::State& state) {
   const Fixture& f = fixture();
   vmpp_examples::AlignSettings settings = f.settings;
   settings.shared_plane_errors = state.range(0) != 0;
-  std::vector<vmpp::PointToPlaneResidual<double>> residuals;
+  settings.threads = static_cast<unsigned>(state.range(1));
+  vmpp_examples::AlignWorkspace workspace;
   std::vector<vmpp_examples::SweepPointRotation> rotations;
   std::vector<Eigen::Vector3d> scan_end;
   vmpp_examples::SweepAlignResult r;
   const vmpp_examples::SweepMotion start(f.T_begin, f.T_start_end);
   for (auto _ : state) {
     r = vmpp_examples::alignSweepToMap(*f.matcher, f.sweep.sweep, f.noise, start, f.T_begin, f.cov_begin, settings,
-                                       residuals, rotations, scan_end);
+                                       workspace, rotations, scan_end);
     benchmark::DoNotOptimize(r.end.T_world_body);
   }
   state.counters["points"] = double(f.sweep.sweep.size());
   state.counters["residuals"] = double(r.end.residuals);
   state.counters["iterations"] = r.end.iterations;
 }
-BENCHMARK(BM_SweepAlign)->ArgName("shared_plane_errors")->Arg(0)->Arg(1)->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_SweepAlign)
+    ->ArgNames({"shared_plane_errors", "threads"})
+    ->Args({0, 1})
+    ->Args({0, 2})
+    ->Args({1, 1})
+    ->Args({1, 2})
+    ->Unit(benchmark::kMillisecond);
 
 // The overload without the per-point buffer, which allocates it (144 bytes a point) on every call.
 void BM_SweepAlignOwnBuffer(benchmark::State& state) {
   const Fixture& f = fixture();
-  std::vector<vmpp::PointToPlaneResidual<double>> residuals;
+  vmpp_examples::AlignWorkspace workspace;
   std::vector<Eigen::Vector3d> scan_end;
   vmpp_examples::SweepAlignResult r;
   const vmpp_examples::SweepMotion start(f.T_begin, f.T_start_end);
   for (auto _ : state) {
     r = vmpp_examples::alignSweepToMap(*f.matcher, f.sweep.sweep, f.noise, start, f.T_begin, f.cov_begin, f.settings,
-                                       residuals, scan_end);
+                                       workspace, scan_end);
     benchmark::DoNotOptimize(r.end.T_world_body);
   }
   state.counters["points"] = double(f.sweep.sweep.size());

@@ -46,7 +46,8 @@ vmpp_add_test(vmpp_test_examples examples/test_ply_reader.cpp examples/test_pcd_
               examples/test_ieskf.cpp examples/test_voxel_grid.cpp examples/test_lidar_odometry.cpp
               examples/test_sweep_aligner.cpp examples/test_registration_skew.cpp examples/test_pose_prior.cpp
               examples/test_shared_plane_covariance.cpp examples/test_standstill_detector.cpp
-              examples/test_ground_truth_trajectory.cpp examples/test_sweep_observability.cpp)
+              examples/test_ground_truth_trajectory.cpp examples/test_sweep_observability.cpp
+              examples/test_worker_pool.cpp)
 target_include_directories(vmpp_test_examples PRIVATE ${PROJECT_SOURCE_DIR}/examples)
 target_link_libraries(vmpp_test_examples PRIVATE vmpp_odometry)
 file(MAKE_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR}/scratch)

@@ -6,7 +6,7 @@ namespace vmpp_examples {
 
 template AlignResult alignToMap(const vmpp::PointToPlaneMatcher<double>&, const std::vector<Eigen::Vector3d>&,
                                 const vmpp::PointNoiseModeld&, const Eigen::Isometry3d&, const AlignSettings&,
-                                std::vector<vmpp::PointToPlaneResidual<double>>&, const PosePrior*);
+                                AlignWorkspace&, const PosePrior*);
 template AlignResult alignToMap(const vmpp::PointToPlaneMatcher<double>&, const std::vector<Eigen::Vector3d>&,
                                 const vmpp::PointNoiseModeld&, const Eigen::Isometry3d&, const AlignSettings&);
 

@@ -13,8 +13,8 @@
 
 #include <vmpp/core/so3.hpp>
 #include <vmpp/residual/point_to_plane.hpp>
-#include <vmpp/residual/point_to_plane_parallel.hpp>
 
+#include "odometry/chunked_residuals.hpp"
 #include "odometry/shared_plane_covariance.hpp"
 
 namespace vmpp_examples {
@@ -30,8 +30,9 @@ struct AlignSettings {
   /// Stop when the update is below both.
   double converged_rotation_rad = 1e-5;
   double converged_translation_m = 1e-4;
-  /// Threads that match the points each iteration (vmpp::matchAllParallel); 1 matches on the
-  /// calling thread. The residuals, and so the result, are the same for any count.
+  /// Threads that match the points and form the normal equations each iteration, chunk by chunk
+  /// (chunked_residuals.hpp; the threads are kept in the caller's AlignWorkspace); 1 works on the
+  /// calling thread. The result is bitwise the same for any count.
   unsigned threads = 1;
   /// The result's covariance counts the error that the residuals on one plane share
   /// (shared_plane_covariance.hpp: H⁻¹ M H⁻¹); false gives H⁻¹, which takes each residual's plane
@@ -47,19 +48,6 @@ struct AlignSettings {
   double sweep_model_rotation_sigma_rad = 0.0;
   double sweep_model_translation_sigma_m = 0.0;
 };
-
-/// matchAll, on `threads` threads when more than one (same residuals in the same order). The
-/// per-thread buffers are kept by the calling thread between calls (thread_local), so that steady
-/// iterations allocate only the threads.
-template <typename Cloud>
-std::size_t matchAllWithThreads(const vmpp::PointToPlaneMatcher<double>& matcher, const Cloud& cloud_body,
-                                const Eigen::Isometry3d& T_world_body, const vmpp::PointNoiseModeld& noise,
-                                std::vector<vmpp::PointToPlaneResidual<double>>& out,
-                                const Eigen::Matrix<double, 6, 6>* cov_pose, unsigned threads) {
-  if (threads <= 1) return matcher.matchAll(cloud_body, T_world_body, noise, out, cov_pose);
-  thread_local std::vector<std::vector<vmpp::PointToPlaneResidual<double>>> per_thread;
-  return vmpp::matchAllParallel(matcher, cloud_body, T_world_body, noise, out, per_thread, threads, cov_pose);
-}
 
 /// Log of a rotation matrix as a rotation vector.
 inline Eigen::Vector3d so3Log(const Eigen::Matrix3d& R) {
@@ -157,7 +145,7 @@ inline double huberWeight(const vmpp::PointToPlaneResidual<double>& r, const Eig
 }
 
 /// Gauss–Newton normal equations H = Σ wᵢJᵢᵀJᵢ, g = Σ wᵢJᵢᵀhᵢ over the residuals' pose Jacobians,
-/// with wᵢ from huberWeight.
+/// with wᵢ from huberWeight, summed in the residuals' order.
 inline void huberNormalEquations(const std::vector<vmpp::PointToPlaneResidual<double>>& residuals,
                                  const Eigen::Matrix<double, 6, 6>& cov_pose, double huber_k,
                                  Eigen::Matrix<double, 6, 6>& H, Eigen::Matrix<double, 6, 1>& g) {
@@ -173,27 +161,34 @@ inline void huberNormalEquations(const std::vector<vmpp::PointToPlaneResidual<do
 /// The covariance of the pose huberNormalEquations' H (with `prior_information` added) solves for,
 /// counting the error the residuals of one plane share (SharedPlaneCovariance). False, leaving
 /// `cov` alone, where H is singular.
-inline bool sharedPlanePoseCovariance(const std::vector<vmpp::PointToPlaneResidual<double>>& residuals,
-                                      const Eigen::Matrix<double, 6, 6>& cov_pose, double huber_k,
-                                      const Eigen::Matrix<double, 6, 6>& H,
+inline bool sharedPlanePoseCovariance(const ChunkedResiduals& residuals, const Eigen::Matrix<double, 6, 6>& cov_pose,
+                                      double huber_k, const Eigen::Matrix<double, 6, 6>& H,
                                       const Eigen::Matrix<double, 6, 6>& prior_information,
                                       Eigen::Matrix<double, 6, 6>& cov) {
   thread_local SharedPlaneCovariance<6> shared;
   shared.clear();
-  for (const auto& r : residuals) shared.add(r, r.J_pose, huberWeight(r, cov_pose, huber_k));
+  residuals.forEach([&](const vmpp::PointToPlaneResidual<double>& r) {
+    shared.add(r, r.J_pose, huberWeight(r, cov_pose, huber_k));
+  });
   return shared.covariance(H, prior_information, cov);
 }
 
-/// Aligns `cloud_body` to the map from the initial guess T_world_body. `residuals` is the matcher's
-/// output buffer, overwritten every iteration: pass the same vector on every call (a member of the
-/// odometry) and, once it has grown to a scan's size, alignment allocates nothing. With `pose_prior`
+/// Aligns `cloud_body` to the map from the initial guess T_world_body. `workspace` holds the
+/// matcher's output, overwritten every iteration (it keeps the last iteration's residuals), and the
+/// threads: pass the same one on every call (a member of the odometry) and, once it has grown to a
+/// scan's size, alignment allocates nothing. With `pose_prior`
 /// the steps minimise the residuals plus the prior (PosePrior); the covariance is then the
 /// posterior's, while relative_min_information stays the map's alone (what the points constrain).
 template <typename Cloud>
 AlignResult alignToMap(const vmpp::PointToPlaneMatcher<double>& matcher, const Cloud& cloud_body,
                        const vmpp::PointNoiseModeld& noise, const Eigen::Isometry3d& T_init, const AlignSettings& s,
-                       std::vector<vmpp::PointToPlaneResidual<double>>& residuals,
-                       const PosePrior* pose_prior = nullptr) {
+                       AlignWorkspace& workspace, const PosePrior* pose_prior = nullptr) {
+  using Traits = vmpp::PointCloudTraits<Cloud>;
+  const std::size_t n = Traits::size(cloud_body);
+  ChunkedResiduals& residuals = workspace.residuals;
+  std::vector<NormalEquations<6>>& parts = workspace.rigid_parts;
+  if (parts.size() < ChunkedResiduals::chunksFor(n)) parts.resize(ChunkedResiduals::chunksFor(n));
+  WorkerPool* pool = workspace.pool(s.threads);
   AlignResult res;
   res.T_world_body = T_init;
   Eigen::Matrix<double, 6, 6> prior = Eigen::Matrix<double, 6, 6>::Zero();
@@ -203,7 +198,18 @@ AlignResult alignToMap(const vmpp::PointToPlaneMatcher<double>& matcher, const C
   res.covariance = prior;  // what is known of the pose until a step is solved
   for (int it = 0; it < s.max_iterations; ++it) {
     res.iterations = it + 1;
-    matchAllWithThreads(matcher, cloud_body, res.T_world_body, noise, residuals, &cov_gate, s.threads);
+    // Each chunk's part of the normal equations where it was matched; the parts added in order.
+    // The part is summed in locals and stored once: parts[k] shares no cache line with another
+    // thread's chunk, but summing into it would write to memory at every residual.
+    residuals.match(
+        matcher, cloud_body, n, res.T_world_body, noise, &cov_gate, pool, [](std::size_t, std::size_t, std::size_t) {},
+        [&](std::size_t k, const std::vector<vmpp::PointToPlaneResidual<double>>& chunk) {
+          Eigen::Matrix<double, 6, 6> Hk;
+          Eigen::Matrix<double, 6, 1> gk;
+          huberNormalEquations(chunk, cov_gate, s.huber_k, Hk, gk);
+          parts[k].H = Hk;
+          parts[k].g = gk;
+        });
     res.residuals = residuals.size();
     if (residuals.size() < 6) {
       if (pose_prior) res.points_over_prior_information.setZero();  // no step: the points told nothing
@@ -211,7 +217,7 @@ AlignResult alignToMap(const vmpp::PointToPlaneMatcher<double>& matcher, const C
     }
     Eigen::Matrix<double, 6, 6> H;
     Eigen::Matrix<double, 6, 1> g;
-    huberNormalEquations(residuals, cov_gate, s.huber_k, H, g);
+    sumInOrder(parts, residuals.chunks(), H, g);
     const Eigen::SelfAdjointEigenSolver<Eigen::Matrix<double, 6, 6>> es(H, Eigen::EigenvaluesOnly);
     res.relative_min_information = es.eigenvalues()(0) / es.eigenvalues()(5);
     // The prior's terms, kept apart: the shared-plane covariance needs its information alone.
@@ -248,13 +254,13 @@ AlignResult alignToMap(const vmpp::PointToPlaneMatcher<double>& matcher, const C
   return res;
 }
 
-/// Same, with a buffer of its own (allocated on every call).
+/// Same, with a workspace of its own (allocated, and its threads started, on every call).
 template <typename Cloud>
 AlignResult alignToMap(const vmpp::PointToPlaneMatcher<double>& matcher, const Cloud& cloud_body,
                        const vmpp::PointNoiseModeld& noise, const Eigen::Isometry3d& T_init,
                        const AlignSettings& s = {}) {
-  std::vector<vmpp::PointToPlaneResidual<double>> residuals;
-  return alignToMap(matcher, cloud_body, noise, T_init, s, residuals);
+  AlignWorkspace workspace;
+  return alignToMap(matcher, cloud_body, noise, T_init, s, workspace);
 }
 
 // The odometry's cloud type is compiled once, in gauss_newton_aligner.cpp (the vmpp_odometry
@@ -262,7 +268,7 @@ AlignResult alignToMap(const vmpp::PointToPlaneMatcher<double>& matcher, const C
 // cloud types are instantiated where they are used.
 extern template AlignResult alignToMap(const vmpp::PointToPlaneMatcher<double>&, const std::vector<Eigen::Vector3d>&,
                                        const vmpp::PointNoiseModeld&, const Eigen::Isometry3d&, const AlignSettings&,
-                                       std::vector<vmpp::PointToPlaneResidual<double>>&, const PosePrior*);
+                                       AlignWorkspace&, const PosePrior*);
 extern template AlignResult alignToMap(const vmpp::PointToPlaneMatcher<double>&, const std::vector<Eigen::Vector3d>&,
                                        const vmpp::PointNoiseModeld&, const Eigen::Isometry3d&, const AlignSettings&);
 

@@ -4,11 +4,9 @@
 
 #include <algorithm>
 #include <chrono>
-#include <exception>
 #include <memory>
 #include <stdexcept>
 #include <string>
-#include <thread>
 #include <vector>
 
 namespace vmpp_examples {
@@ -66,7 +64,7 @@ ScanResult LidarOdometry::alignSweep(const std::vector<SweepPoint>& sweep, const
   a.sweep_model_translation_sigma_m = s_.sweep_acceleration_mps2 * T2_8;
   const SweepAlignResult res =
       alignSweepToMap(*fine_matcher_, sweep, noise_, SweepMotion(poses_.back(), rigid.T_world_body), poses_.back(),
-                      cov_begin, a, residuals_, rotations_, scan_end,
+                      cov_begin, a, workspace_, rotations_, scan_end,
                       hasMotionPrior() ? &prior : nullptr);
   ScanResult out = rigid;
   out.T_world_body = res.end.T_world_body;
@@ -84,23 +82,15 @@ ScanResult LidarOdometry::insert(const std::vector<Eigen::Vector3d>& scan_body, 
     for (auto& m : coarse_) m->insert(scan_body, aligned.T_world_body, noise_, aligned.covariance);
   };
   vmpp::InsertResult fine;
-  if (s_.threads > 1 && !coarse_.empty()) {  // the maps are independent; each thread writes one set
-    std::exception_ptr coarse_failed;
-    std::thread coarse([&] {
-      try {
+  if (s_.threads > 1 && !coarse_.empty()) {
+    // The maps are independent: the fine map on one worker, the coarse ones on another.
+    workspace_.pool(s_.threads)->run(2, [&](std::size_t k) {
+      if (k == 0) {
+        fine = fine_->insert(scan_body, aligned.T_world_body, noise_, aligned.covariance);
+      } else {
         insertCoarse();
-      } catch (...) {
-        coarse_failed = std::current_exception();
       }
     });
-    try {
-      fine = fine_->insert(scan_body, aligned.T_world_body, noise_, aligned.covariance);
-    } catch (...) {
-      coarse.join();
-      throw;
-    }
-    coarse.join();
-    if (coarse_failed) std::rethrow_exception(coarse_failed);
   } else {
     fine = fine_->insert(scan_body, aligned.T_world_body, noise_, aligned.covariance);
     insertCoarse();
@@ -232,7 +222,7 @@ AlignResult LidarOdometry::coarseToFine(const std::vector<Eigen::Vector3d>& scan
     // A level whose last normal equations were degenerate moved the pose on nothing (a coarse
     // voxel can hold two surfaces where a fine one holds one, and then hardly any coarse voxel
     // has a plane): keep the pose it started from. The test is the one that flags a scan unsure.
-    const AlignResult level = alignToMap(*coarse_matchers_[l], sparse_, noise_, T, a, residuals_, prior_ptr);
+    const AlignResult level = alignToMap(*coarse_matchers_[l], sparse_, noise_, T, a, workspace_, prior_ptr);
     if (level.residuals >= 6 && level.relative_min_information >= s_.unsure_relative_information)
       T = level.T_world_body;
   }
@@ -241,7 +231,7 @@ AlignResult LidarOdometry::coarseToFine(const std::vector<Eigen::Vector3d>& scan
   // centimetre by 0.9 m and 8°. The fine map is the judge: if it explains fewer points at the
   // coarse result than at the start, the fine level starts from the start.
   if (L > 0 && fineSupport(T) < fineSupport(T_start)) T = T_start;
-  return alignToMap(*fine_matcher_, scan, noise_, T, fineSettings(widen), residuals_, prior_ptr);
+  return alignToMap(*fine_matcher_, scan, noise_, T, fineSettings(widen), workspace_, prior_ptr);
 }
 
 }  // namespace vmpp_examples

@@ -167,9 +167,10 @@ struct LidarOdometrySettings {
   /// corridor); the ATE of the tracked runs moves by −17 % to +30 % scene by scene.
   double sweep_angular_acceleration_radps2 = 0.0;
   double sweep_acceleration_mps2 = 0.0;
-  /// Threads (1–64): every alignment matches its points on this many (align.threads is set from
-  /// it), and insert() fills the coarse maps on a second thread while the fine map takes the scan
-  /// on the calling one. Poses, covariances and maps are the same for any count.
+  /// Threads (1–64): every alignment matches its points and forms its normal equations on this
+  /// many, chunk by chunk (align.threads is set from it; chunked_residuals.hpp), and insert() fills
+  /// the coarse maps on a second thread while the fine map takes the scan. The threads are started
+  /// once and kept (WorkerPool). Poses, covariances and maps are bitwise the same for any count.
   unsigned threads = 1;
 
   void validate() const {
@@ -381,7 +382,8 @@ class LidarOdometry {
   /// Points of sparse_ that the fine map explains at T within the residual gate of their own noise
   /// (no pose uncertainty): how well a candidate start pose fits, before any step is taken.
   std::size_t fineSupport(const Eigen::Isometry3d& T) {
-    return fine_matcher_->matchAll(sparse_, T, noise_, residuals_);
+    return workspace_.residuals.match(*fine_matcher_, sparse_, sparse_.size(), T, noise_, nullptr,
+                                      workspace_.pool(s_.threads));
   }
 
   /// The fine level's settings: after coarse levels its prior starts at fine_prior_scale · widen of
@@ -423,7 +425,7 @@ class LidarOdometry {
   double prior_widen_ = 1.0;
   std::vector<double> fractions_;
   std::vector<Eigen::Vector3d> sparse_;
-  std::vector<vmpp::PointToPlaneResidual<double>> residuals_;  ///< match buffer, reused by every alignment
+  AlignWorkspace workspace_;  ///< match buffers and worker threads, reused by every alignment
   std::vector<SweepPointRotation> rotations_;  ///< alignSweepToMap's per-point buffer, reused likewise
   /// trace_admission: a fine voxel's points (world frame) waiting for a second trace, with the sweep
   /// count at their first trace.

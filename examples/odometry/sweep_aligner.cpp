@@ -10,8 +10,7 @@ SweepAlignResult alignSweepToMap(const vmpp::PointToPlaneMatcher<double>& matche
                                  const std::vector<SweepPoint>& sweep, const vmpp::PointNoiseModeld& noise,
                                  const SweepMotion& start, const Eigen::Isometry3d& T_world_begin_prior,
                                  const Eigen::Matrix<double, 6, 6>& cov_begin_prior, const AlignSettings& a,
-                                 std::vector<vmpp::PointToPlaneResidual<double>>& residuals,
-                                 std::vector<SweepPointRotation>& rotations,
+                                 AlignWorkspace& workspace, std::vector<SweepPointRotation>& rotations,
                                  std::vector<Eigen::Vector3d>& scan_end, const PosePrior* end_prior) {
   using Mat6 = Eigen::Matrix<double, 6, 6>;
   using Mat12 = Eigen::Matrix<double, 12, 12>;
@@ -27,14 +26,19 @@ SweepAlignResult alignSweepToMap(const vmpp::PointToPlaneMatcher<double>& matche
   continuity.information = prior_ldlt.solve(Mat6::Identity());
 
   SweepMotion m = start;
+  const std::size_t n = sweep.size();
+  ChunkedResiduals& residuals = workspace.residuals;
+  std::vector<NormalEquations<12>>& parts = workspace.sweep_parts;
+  if (parts.size() < ChunkedResiduals::chunksFor(n)) parts.resize(ChunkedResiduals::chunksFor(n));
+  WorkerPool* pool = workspace.pool(a.threads);
   // Each point's Exp(sφ) and J_r(sφ), computed once per iteration where the point is placed and
   // used again by its residual's Jacobian.
-  rotations.resize(sweep.size());
-  const auto placeInEnd = [&](const SweepMotion& mo) {
-    scan_end.resize(sweep.size());
+  rotations.resize(n);
+  scan_end.resize(n);
+  const auto placeInEnd = [&](const SweepMotion& mo, std::size_t begin, std::size_t end) {
     const Eigen::Matrix3d R_b = mo.begin().linear(), R_eT = mo.end().linear().transpose();
     const Eigen::Vector3d t_b = mo.begin().translation(), t_e = mo.end().translation();
-    for (std::size_t j = 0; j < sweep.size(); ++j) {
+    for (std::size_t j = begin; j < end; ++j) {
       const double sj = sweep[j].s;
       so3ExpAndRightJacobian(sj * mo.phi(), rotations[j].E, rotations[j].Jr);
       const Eigen::Vector3d p_world = R_b * (rotations[j].E * sweep[j].p_body) + (1.0 - sj) * t_b + sj * t_e;
@@ -52,28 +56,38 @@ SweepAlignResult alignSweepToMap(const vmpp::PointToPlaneMatcher<double>& matche
   Vec12 last_delta = Vec12::Zero();
   for (int it = 0; it < a.max_iterations; ++it) {
     res.end.iterations = it + 1;
-    placeInEnd(m);
-    matchAllWithThreads(matcher, scan_end, m.end(), noise, residuals, &cov_gate, a.threads);
+    // Each chunk placed by the current motion, matched, and its part of the normal equations
+    // formed on one thread; the parts added in order.
+    residuals.match(
+        matcher, scan_end, n, m.end(), noise, &cov_gate, pool,
+        [&](std::size_t, std::size_t begin, std::size_t end) { placeInEnd(m, begin, end); },
+        [&](std::size_t k, const std::vector<vmpp::PointToPlaneResidual<double>>& chunk) {
+          Mat12 Hk = Mat12::Zero();  // in locals, stored once (as alignToMap's parts)
+          Vec12 gk = Vec12::Zero();
+          for (const auto& r : chunk) {
+            const SweepPoint& sp = sweep[r.point_index];
+            const double w = huberWeight(r, cov_gate, a.huber_k);
+            const SweepPointRotation& at = rotations[r.point_index];
+            const Eigen::Matrix<double, 1, 12> J = m.residualJacobian(r.normal_world, sp.p_body, sp.s, at.E, at.Jr);
+            // Lower half of H += w·JᵀJ (78 of its 144 products; Eigen's rankUpdate for this fixed
+            // size goes through its general product path).
+            for (int i = 0; i < 12; ++i) {
+              const double wJi = w * J(i);
+              for (int c = 0; c <= i; ++c) Hk(i, c) += wJi * J(c);
+            }
+            gk.noalias() += w * J.transpose() * r.h;
+          }
+          parts[k].H = Hk;
+          parts[k].g = gk;
+        });
     res.end.residuals = residuals.size();
     if (residuals.size() < 6) {
       if (end_prior) res.end.points_over_prior_information.setZero();
       return res;
     }
-    Mat12 H = Mat12::Zero();
-    Vec12 g = Vec12::Zero();
-    for (const auto& r : residuals) {
-      const SweepPoint& sp = sweep[r.point_index];
-      const double w = huberWeight(r, cov_gate, a.huber_k);
-      const SweepPointRotation& at = rotations[r.point_index];
-      const Eigen::Matrix<double, 1, 12> J = m.residualJacobian(r.normal_world, sp.p_body, sp.s, at.E, at.Jr);
-      // Lower half of H += w·JᵀJ (78 of its 144 products; Eigen's rankUpdate for this fixed size
-      // goes through its general product path).
-      for (int i = 0; i < 12; ++i) {
-        const double wJi = w * J(i);
-        for (int k = 0; k <= i; ++k) H(i, k) += wJi * J(k);
-      }
-      g.noalias() += w * J.transpose() * r.h;
-    }
+    Mat12 H;
+    Vec12 g;
+    sumInOrder(parts, residuals.chunks(), H, g);
     const Mat12 H_full = H.selfadjointView<Eigen::Lower>();  // the updates filled the lower half
     H = H_full;
     // Continuity: the start's Gaussian about T_world_begin_prior; and the end's prior if given.
@@ -124,7 +138,7 @@ SweepAlignResult alignSweepToMap(const vmpp::PointToPlaneMatcher<double>& matche
       // (B = Σ wᵢ Jᵢᵀ Gᵢ, the columns of Gᵢ scaled to u's σ), so its covariance is H⁻¹ B Bᵀ H⁻¹.
       Eigen::Matrix<double, 12, 6> B = Eigen::Matrix<double, 12, 6>::Zero();
       const Eigen::Matrix3d R_b = m_used.begin().linear();
-      for (const auto& r : residuals) {
+      residuals.forEach([&](const vmpp::PointToPlaneResidual<double>& r) {
         const SweepPoint& sp = sweep[r.point_index];
         const SweepPointRotation& at = rotations[r.point_index];
         const double w = huberWeight(r, cov_gate, a.huber_k);
@@ -138,7 +152,7 @@ SweepAlignResult alignSweepToMap(const vmpp::PointToPlaneMatcher<double>& matche
               c * a.sweep_model_translation_sigma_m * r.normal_world.transpose();
           B.noalias() += w * J.transpose() * G;
         }
-      }
+      });
       Mat12 shared_cov;
       if (a.shared_plane_errors && shared.covariance(H, prior_information, shared_cov))
         res.end.covariance = shared_cov.bottomRightCorner<6, 6>();
@@ -158,7 +172,7 @@ SweepAlignResult alignSweepToMap(const vmpp::PointToPlaneMatcher<double>& matche
       break;
     }
   }
-  placeInEnd(m);
+  placeInEnd(m, 0, n);
   return res;
 }
 
@@ -166,10 +180,10 @@ SweepAlignResult alignSweepToMap(const vmpp::PointToPlaneMatcher<double>& matche
                                  const std::vector<SweepPoint>& sweep, const vmpp::PointNoiseModeld& noise,
                                  const SweepMotion& start, const Eigen::Isometry3d& T_world_begin_prior,
                                  const Eigen::Matrix<double, 6, 6>& cov_begin_prior, const AlignSettings& a,
-                                 std::vector<vmpp::PointToPlaneResidual<double>>& residuals,
-                                 std::vector<Eigen::Vector3d>& scan_end, const PosePrior* end_prior) {
+                                 AlignWorkspace& workspace, std::vector<Eigen::Vector3d>& scan_end,
+                                 const PosePrior* end_prior) {
   std::vector<SweepPointRotation> rotations;
-  return alignSweepToMap(matcher, sweep, noise, start, T_world_begin_prior, cov_begin_prior, a, residuals, rotations,
+  return alignSweepToMap(matcher, sweep, noise, start, T_world_begin_prior, cov_begin_prior, a, workspace, rotations,
                          scan_end, end_prior);
 }
 

@@ -211,25 +211,24 @@ struct SweepAlignResult {
 /// T_world_begin_prior with covariance cov_begin_prior ([δθ δt], on Log(R_priorᵀR_b) and t_b − t_prior).
 /// The gate and the Huber kernel are alignToMap's, on the end pose (AlignSettings' prior sigmas
 /// for it, halving every iteration). `scan_end` receives the points in the end frame for the final
-/// motion, T_end⁻¹·T(s)·p: the de-skewed sweep to insert at the end pose. `residuals` is the
-/// matcher's buffer and `rotations` holds each point's rotation terms: pass the same two (members
-/// of the odometry) on every call and, once they have grown to a sweep's size, the alignment
-/// allocates nothing. `end_prior`, when given, adds a Gaussian on the end pose (a motion model's
+/// motion, T_end⁻¹·T(s)·p: the de-skewed sweep to insert at the end pose. `workspace` holds the
+/// matcher's output and the threads (AlignSettings::threads; the result is bitwise the same for any
+/// count) and `rotations` each point's rotation terms: pass the same two (members of the odometry)
+/// on every call and, once they have grown to a sweep's size, the alignment allocates nothing. `end_prior`, when given, adds a Gaussian on the end pose (a motion model's
 /// prediction, PosePrior); the end's covariance and relative minimum information then include it.
 SweepAlignResult alignSweepToMap(const vmpp::PointToPlaneMatcher<double>& matcher,
                                  const std::vector<SweepPoint>& sweep, const vmpp::PointNoiseModeld& noise,
                                  const SweepMotion& start, const Eigen::Isometry3d& T_world_begin_prior,
                                  const Eigen::Matrix<double, 6, 6>& cov_begin_prior, const AlignSettings& a,
-                                 std::vector<vmpp::PointToPlaneResidual<double>>& residuals,
-                                 std::vector<SweepPointRotation>& rotations,
+                                 AlignWorkspace& workspace, std::vector<SweepPointRotation>& rotations,
                                  std::vector<Eigen::Vector3d>& scan_end, const PosePrior* end_prior = nullptr);
 
-/// The same with a working buffer of its own (allocated on every call).
+/// The same with a per-point buffer of its own (allocated on every call).
 SweepAlignResult alignSweepToMap(const vmpp::PointToPlaneMatcher<double>& matcher,
                                  const std::vector<SweepPoint>& sweep, const vmpp::PointNoiseModeld& noise,
                                  const SweepMotion& start, const Eigen::Isometry3d& T_world_begin_prior,
                                  const Eigen::Matrix<double, 6, 6>& cov_begin_prior, const AlignSettings& a,
-                                 std::vector<vmpp::PointToPlaneResidual<double>>& residuals,
+                                 AlignWorkspace& workspace,
                                  std::vector<Eigen::Vector3d>& scan_end, const PosePrior* end_prior = nullptr);
 
 }  // namespace vmpp_examples

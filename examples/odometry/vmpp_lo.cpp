@@ -152,7 +152,7 @@ int main(int argc, char** argv) {
   app.add_option("--fusion", fusion, "father fusion: exact, information or trace")
       ->check(CLI::IsMember({"exact", "information", "trace"}));
   app.add_option("--threads", lo.threads,
-                 "threads for matching, and for filling the coarse maps beside the fine one (the results are the same for any count)")
+                 "threads for matching and the normal equations, and for filling the coarse maps beside the fine one (the results are the same for any count)")
       ->check(CLI::Range(1u, 64u))
       ->capture_default_str();
   double scan_period_s = 0;

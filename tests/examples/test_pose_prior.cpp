@@ -131,8 +131,8 @@ TEST_CASE("alignToMap with a PosePrior: the map sets what it constrains, the pri
   for (const Eigen::Isometry3d& M : moves) {
     const Eigen::Isometry3d T_center = M * T_true;  // on the floor: zero residuals there
     const auto prior = vmpp_examples::PosePrior::fromSigmas(T_center, 0.05, 0.1);
-    std::vector<vmpp::PointToPlaneResidual<double>> residuals;
-    const auto res = vmpp_examples::alignToMap(matcher, scan, noise, T_start, s, residuals, &prior);
+    vmpp_examples::AlignWorkspace workspace;
+    const auto res = vmpp_examples::alignToMap(matcher, scan, noise, T_start, s, workspace, &prior);
     INFO("centre moved " << M.translation().transpose() << " m");
     CHECK(res.converged);
     CHECK(res.residuals == scan.size());
@@ -182,8 +182,8 @@ TEST_CASE("alignToMap with a PosePrior: a map that constrains everything outweig
   T_center.translation() += Eigen::Vector3d(0.02, 0.0, 0.0);
   const auto prior = vmpp_examples::PosePrior::fromSigmas(T_center, 0.02, 0.02);
   vmpp_examples::AlignSettings s;
-  std::vector<vmpp::PointToPlaneResidual<double>> residuals;
-  const auto res = vmpp_examples::alignToMap(matcher, scan, noise, T_center, s, residuals, &prior);
+  vmpp_examples::AlignWorkspace workspace;
+  const auto res = vmpp_examples::alignToMap(matcher, scan, noise, T_center, s, workspace, &prior);
   CHECK(res.converged);
   CHECK((res.T_world_body.translation() - T_true.translation()).norm() < 1e-4);
   CHECK(Eigen::AngleAxisd(res.T_world_body.linear().transpose() * T_true.linear()).angle() < 1e-3 * 3.14159265358979 / 180);
@@ -191,7 +191,7 @@ TEST_CASE("alignToMap with a PosePrior: a map that constrains everything outweig
   INFO("points / prior information " << res.points_over_prior_information.transpose());
   CHECK(res.points_over_prior_information(0) > 100.0);
   // Without a prior there is nothing to measure against.
-  const auto no_prior = vmpp_examples::alignToMap(matcher, scan, noise, T_center, s, residuals);
+  const auto no_prior = vmpp_examples::alignToMap(matcher, scan, noise, T_center, s, workspace);
   CHECK(std::isinf(no_prior.points_over_prior_information(0)));
 }
 

@@ -140,14 +140,14 @@ void alignSweepBothWays(const vmpp::PointToPlaneMatcher<double>& matcher, const 
                         const vmpp::PointNoiseModeld& noise, const Eigen::Matrix<double, 6, 6>& cov_begin,
                         const vmpp_examples::AlignSettings& with, const vmpp_examples::AlignSettings& without,
                         std::mt19937_64& rng, NeesTally& tally) {
-  thread_local std::vector<vmpp::PointToPlaneResidual<double>> residuals;
+  thread_local vmpp_examples::AlignWorkspace workspace;
   thread_local std::vector<Eigen::Vector3d> scan_end;
   const Eigen::Isometry3d T_begin_prior = perturbed(kTruth, cov_begin, rng);
   const vmpp_examples::SweepMotion start(T_begin_prior, T_begin_prior);
   const auto a = vmpp_examples::alignSweepToMap(matcher, sweep, noise, start, T_begin_prior, cov_begin, with,
-                                                residuals, scan_end);
+                                                workspace, scan_end);
   const auto b = vmpp_examples::alignSweepToMap(matcher, sweep, noise, start, T_begin_prior, cov_begin, without,
-                                                residuals, scan_end);
+                                                workspace, scan_end);
   REQUIRE(a.end.T_world_body.matrix() == b.end.T_world_body.matrix());  // only the covariance differs
   tally.add(poseError(kTruth, a.end.T_world_body), a.end.covariance, b.end.covariance, a.end.converged);
 }
@@ -293,13 +293,13 @@ TEST_CASE("alignSweepToMap: an acceleration through the sweep is counted by swee
   const vmpp::VoxelMapd map = noisyMap(400, rng);
   const vmpp::PointToPlaneMatcher<double> matcher(map);
   std::vector<vmpp_examples::SweepPoint> sweep{{Eigen::Vector3d(2.0, 0.0, 0.0), 0.5}};
-  std::vector<vmpp::PointToPlaneResidual<double>> residuals;
+  vmpp_examples::AlignWorkspace workspace;
   std::vector<Eigen::Vector3d> scan_end;
   for (const double bad : {-1e-3, std::numeric_limits<double>::quiet_NaN()}) {
     vmpp_examples::AlignSettings a = with;
     a.sweep_model_translation_sigma_m = bad;
     CHECK_THROWS_WITH(vmpp_examples::alignSweepToMap(matcher, sweep, noise, vmpp_examples::SweepMotion(kTruth, kTruth),
-                                                     kTruth, cov_begin, a, residuals, scan_end),
+                                                     kTruth, cov_begin, a, workspace, scan_end),
                       Catch::Contains("sweep_model_"));
   }
 }

@@ -167,10 +167,10 @@ TEST_CASE("alignSweepToMap: a corner sweep de-skewed by the wrong turn rate", "[
 
   Eigen::Matrix<double, 6, 6> cov_begin = Eigen::Matrix<double, 6, 6>::Zero();
   cov_begin.diagonal() << 3e-4 * 3e-4, 3e-4 * 3e-4, 3e-4 * 3e-4, 1e-3 * 1e-3, 1e-3 * 1e-3, 1e-3 * 1e-3;
-  std::vector<vmpp::PointToPlaneResidual<double>> residuals;
+  vmpp_examples::AlignWorkspace workspace;
   std::vector<Eigen::Vector3d> scan_end;
   const vmpp_examples::SweepAlignResult ct = vmpp_examples::alignSweepToMap(
-      matcher, sweep, noise, vmpp_examples::SweepMotion(T_begin, rigid.T_world_body), T_begin, cov_begin, a, residuals,
+      matcher, sweep, noise, vmpp_examples::SweepMotion(T_begin, rigid.T_world_body), T_begin, cov_begin, a, workspace,
       scan_end);
   const Eigen::Isometry3d E_ct = T_end.inverse() * ct.end.T_world_body;
   INFO("rigid: " << E_rigid.translation().norm() << " m, " << sweep_test::angleDeg(E_rigid.linear())
@@ -194,7 +194,7 @@ TEST_CASE("alignSweepToMap: a corner sweep de-skewed by the wrong turn rate", "[
   }
   std::vector<Eigen::Vector3d> scan_end_reused(3 * sweep.size(), Eigen::Vector3d::Constant(1e9));
   const vmpp_examples::SweepAlignResult reused = vmpp_examples::alignSweepToMap(
-      matcher, sweep, noise, vmpp_examples::SweepMotion(T_begin, rigid.T_world_body), T_begin, cov_begin, a, residuals,
+      matcher, sweep, noise, vmpp_examples::SweepMotion(T_begin, rigid.T_world_body), T_begin, cov_begin, a, workspace,
       rotations, scan_end_reused);
   CHECK(reused.end.T_world_body.matrix() == ct.end.T_world_body.matrix());
   CHECK(reused.T_world_begin.matrix() == ct.T_world_begin.matrix());
@@ -210,7 +210,7 @@ TEST_CASE("alignSweepToMap: a corner sweep de-skewed by the wrong turn rate", "[
   threaded.threads = 3;
   const vmpp_examples::SweepAlignResult par = vmpp_examples::alignSweepToMap(
       matcher, sweep, noise, vmpp_examples::SweepMotion(T_begin, rigid.T_world_body), T_begin, cov_begin, threaded,
-      residuals, rotations, scan_end_reused);
+      workspace, rotations, scan_end_reused);
   CHECK(par.end.T_world_body.matrix() == ct.end.T_world_body.matrix());
   CHECK(par.end.covariance == ct.end.covariance);
   CHECK(par.end.iterations == ct.end.iterations);

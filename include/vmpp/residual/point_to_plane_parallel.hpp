@@ -15,6 +15,12 @@ namespace vmpp {
 /// residuals in the same order as the serial matchAll. `scratch` keeps one buffer per helper
 /// thread between calls (the calling thread matches straight into `out`), so steady-state calls
 /// allocate only the threads themselves.
+///
+/// It starts the threads on every call and copies the helpers' residuals into `out` after them,
+/// and on a 2-core machine both together cost about what the second thread saves (README,
+/// "LiDAR-only odometry"). An estimator that only reduces the residuals (normal equations, a
+/// cost) gains more by calling matchRange on threads it keeps and reducing each range on the
+/// thread that matched it, as examples/odometry/chunked_residuals.hpp does.
 template <typename Scalar, typename Cloud>
 std::size_t matchAllParallel(const PointToPlaneMatcher<Scalar>& matcher, const Cloud& cloud_body,
                              const Eigen::Transform<Scalar, 3, Eigen::Isometry>& T_world_body,
