@@ -69,7 +69,7 @@ LioScanResult LidarInertialOdometry::processScan(const std::vector<Eigen::Vector
   const auto scan = downsampleBody(deskewed_);
   out.points = scan.size();
   // 3. Iterated update.
-  const IeskfUpdateResult up = ieskfUpdate(*matcher_, scan, noise_, x_, P_, s_, residuals_);
+  const IeskfUpdateResult up = ieskfUpdate(*matcher_, scan, noise_, x_, P_, s_, workspace_);
   x_ = up.x;
   P_ = up.P;
   out.iterations = up.iterations;
@@ -86,8 +86,12 @@ LioScanResult LidarInertialOdometry::processScan(const std::vector<Eigen::Vector
 
 IeskfUpdateResult ieskfUpdate(const vmpp::PointToPlaneMatcher<double>& matcher, const std::vector<Eigen::Vector3d>& scan,
                               const vmpp::PointNoiseModeld& noise, const NavState& prior, const Matrix18d& P_prior,
-                              const LioSettings& s, std::vector<vmpp::PointToPlaneResidual<double>>& res) {
+                              const LioSettings& s, AlignWorkspace& workspace) {
   IeskfUpdateResult out;
+  ChunkedResiduals& res = workspace.residuals;
+  std::vector<NormalEquations<6>>& parts = workspace.rigid_parts;
+  if (parts.size() < ChunkedResiduals::chunksFor(scan.size())) parts.resize(ChunkedResiduals::chunksFor(scan.size()));
+  WorkerPool* pool = workspace.pool(s.threads);
   const Matrix18d I18 = Matrix18d::Identity();
   const Matrix18d P_inv = P_prior.ldlt().solve(I18);
   NavState xk = prior;
@@ -96,11 +100,21 @@ IeskfUpdateResult ieskfUpdate(const vmpp::PointToPlaneMatcher<double>& matcher, 
   for (int it = 0; it < s.max_iterations; ++it) {
     out.iterations = it + 1;
     cov_gate = A.ldlt().solve(I18).topLeftCorner<6, 6>();
-    matcher.matchAll(scan, xk.pose(), noise, res, &cov_gate);
+    // Each chunk's part of HᵀWH and HᵀWz where it was matched, the parts added in order (the
+    // rigid aligner's scheme, alignToMap).
+    res.match(
+        matcher, scan, scan.size(), xk.pose(), noise, &cov_gate, pool, [](std::size_t, std::size_t, std::size_t) {},
+        [&](std::size_t k, const std::vector<vmpp::PointToPlaneResidual<double>>& chunk) {
+          Eigen::Matrix<double, 6, 6> Hk;
+          Eigen::Matrix<double, 6, 1> gk;
+          huberNormalEquations(chunk, cov_gate, s.huber_k, Hk, gk);
+          parts[k].H = Hk;
+          parts[k].g = gk;
+        });
     out.residuals = res.size();
     Eigen::Matrix<double, 6, 6> HtWH;
     Eigen::Matrix<double, 6, 1> HtWz;
-    huberNormalEquations(res, cov_gate, s.huber_k, HtWH, HtWz);
+    sumInOrder(parts, res.chunks(), HtWH, HtWz);
     A = P_inv;
     A.topLeftCorner<6, 6>() += HtWH;
     Vector18d b = P_inv * xk.minus(prior);
@@ -119,7 +133,9 @@ IeskfUpdateResult ieskfUpdate(const vmpp::PointToPlaneMatcher<double>& matcher, 
     // its term P̂⁻¹(x ⊟ x̂) in b). The residuals are the last iterate's, which built A.
     thread_local SharedPlaneCovariance<6> shared;
     shared.clear();
-    for (const auto& r : res) shared.add(r, r.J_pose, huberWeight(r, cov_gate, s.huber_k));
+    res.forEach([&](const vmpp::PointToPlaneResidual<double>& r) {
+      shared.add(r, r.J_pose, huberWeight(r, cov_gate, s.huber_k));
+    });
     Matrix18d M = P_inv;
     M.topLeftCorner<6, 6>() += shared.gradientCovariance(Eigen::Matrix<double, 6, 6>::Zero());
     const Matrix18d P_shared = out.P * M * out.P;

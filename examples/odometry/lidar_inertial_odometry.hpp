@@ -17,6 +17,7 @@
 #include <vmpp/map/voxel_map.hpp>
 #include <vmpp/residual/point_to_plane.hpp>
 
+#include "odometry/chunked_residuals.hpp"
 #include "odometry/ieskf.hpp"
 #include "odometry/voxel_grid.hpp"
 
@@ -70,6 +71,10 @@ struct LioSettings {
   /// the simulator the ATE is the same or lower on every scene over three seeds (README,
   /// "Simulator and LiDAR-inertial odometry").
   bool shared_plane_errors = true;
+  /// Threads (1–64) that match the scan and form HᵀWH at every iterate, chunk by chunk
+  /// (chunked_residuals.hpp; the threads are started once and kept). The state and covariance
+  /// are bitwise the same for any count.
+  unsigned threads = 1;
 
   void validate() const {
     map.validate();
@@ -80,6 +85,7 @@ struct LioSettings {
     if (max_iterations < 1) throw std::invalid_argument("LioSettings::max_iterations must be >= 1");
     if (!(init_static_s > 0)) throw std::invalid_argument("LioSettings::init_static_s must be > 0");
     if (!T_body_lidar.matrix().allFinite()) throw std::invalid_argument("LioSettings::T_body_lidar must be finite");
+    if (threads < 1 || threads > 64) throw std::invalid_argument("LioSettings::threads must be in [1, 64]");
   }
 };
 
@@ -98,7 +104,8 @@ struct LioScanResult {
 /// The iterated update of one scan (ieskf.hpp's file comment): from the prior x̂, P̂, re-matching
 /// `scan_body` at every iterate, at most s.max_iterations times. Returns the updated state and
 /// covariance (LioSettings::shared_plane_errors chooses which), the residuals of the last
-/// iterate and the iterations. `residuals` is the match buffer (reused: pass the same one).
+/// iterate and the iterations. `workspace` holds the match buffers and the threads
+/// (LioSettings::threads; reused: pass the same one).
 struct IeskfUpdateResult {
   NavState x;
   Matrix18d P = Matrix18d::Identity();
@@ -107,7 +114,7 @@ struct IeskfUpdateResult {
 };
 IeskfUpdateResult ieskfUpdate(const vmpp::PointToPlaneMatcher<double>& matcher, const std::vector<Eigen::Vector3d>& scan_body,
                               const vmpp::PointNoiseModeld& noise, const NavState& prior, const Matrix18d& P_prior,
-                              const LioSettings& s, std::vector<vmpp::PointToPlaneResidual<double>>& residuals);
+                              const LioSettings& s, AlignWorkspace& workspace);
 
 class LidarInertialOdometry {
  public:
@@ -161,7 +168,7 @@ class LidarInertialOdometry {
   std::vector<Pending> pending_;
   std::vector<Sample> states_;
   std::vector<Eigen::Vector3d> deskewed_;
-  std::vector<vmpp::PointToPlaneResidual<double>> residuals_;  ///< match buffer of the iterated update
+  AlignWorkspace workspace_;  ///< match buffers and threads of the iterated update
   NavState x_;
   Matrix18d P_ = Matrix18d::Identity();
   double t_ = 0;

@@ -80,6 +80,10 @@ int main(int argc, char** argv) {
                  "the updated covariance counts the error the points on one plane share (1) or is the information "
                  "form's (P^-1 + H^T W H)^-1 (0)")
       ->capture_default_str();
+  app.add_option("--threads", lio.threads,
+                 "threads for matching and the normal equations at every iterate (the results are the same for any count)")
+      ->check(CLI::Range(1u, 64u))
+      ->capture_default_str();
   app.add_option("--max-voxels", lio.map.max_voxels, "memory bound: most voxels the map keeps (0: unbounded)");
   app.add_option("--fusion", fusion, "father fusion: exact, information or trace")
       ->check(CLI::IsMember({"exact", "information", "trace"}));
@@ -188,7 +192,7 @@ int main(int argc, char** argv) {
        << ", \"scene\": \"" << (kitti_dir.empty() ? scene : std::string("kitti")) << "\", \"lidar\": \""
        << (kitti_dir.empty() ? lidar : std::string("unknown"))
        << "\", \"change_detection\": " << lio.map.change_hits << ", \"downsample_merge_m\": " << lio.downsample_merge_m
-       << ", \"shared_plane_errors\": " << (lio.shared_plane_errors ? "true" : "false")
+       << ", \"shared_plane_errors\": " << (lio.shared_plane_errors ? "true" : "false") << ", \"threads\": " << lio.threads
        << ", \"merging\": " << (no_merging ? "false" : "true") << ", \"assign_by_projection\": " << (lio.map.assign_by_projection ? "true" : "false") << ", \"fusion\": \"" << fusion << "\"}";
     if (!summary_path.empty()) {
       std::ofstream sf(summary_path);

@@ -323,14 +323,14 @@ TEST_CASE("ieskfUpdate: the updated pose covariance with shared plane errors is 
   truth.R = kTruth.linear();
   truth.p = kTruth.translation();
   NeesTally tally;
-  std::vector<vmpp::PointToPlaneResidual<double>> residuals;
+  vmpp_examples::AlignWorkspace workspace;
   for (int k = 0; k < 300; ++k) {
     const vmpp::VoxelMapd map = noisyMap(400, rng);
     const vmpp::PointToPlaneMatcher<double> matcher(map);
     const auto scan = noisyScan(kTruth, noise, 150, rng);
     const vmpp_examples::NavState prior = truth.plus(vmpp_test::sampleGaussian<18>(rng, P_prior));
-    const auto a = vmpp_examples::ieskfUpdate(matcher, scan, noise, prior, P_prior, with, residuals);
-    const auto b = vmpp_examples::ieskfUpdate(matcher, scan, noise, prior, P_prior, without, residuals);
+    const auto a = vmpp_examples::ieskfUpdate(matcher, scan, noise, prior, P_prior, with, workspace);
+    const auto b = vmpp_examples::ieskfUpdate(matcher, scan, noise, prior, P_prior, without, workspace);
     REQUIRE(a.x.pose().matrix() == b.x.pose().matrix());  // the option changes only the covariance
     const Eigen::Matrix<double, 6, 6> Pa = a.P.topLeftCorner<6, 6>(), Pb = b.P.topLeftCorner<6, 6>();
     tally.add(poseError(kTruth, a.x.pose()), Pa, Pb, a.iterations < with.max_iterations);
