@@ -353,7 +353,8 @@ add_test(NAME copy_headers_compile
                  -P ${CMAKE_CURRENT_SOURCE_DIR}/cmake/copy_headers_compile.cmake)
 
 # Sanitizers and fuzzing, run from the normal build so that the README's test command (and .ci/run)
-# covers them: an ASan+UBSan build of the unit tests, and libFuzzer over map operations for 60 s.
+# covers them: an ASan+UBSan build of the unit tests, a ThreadSanitizer run of the odometries' worker
+# pool, and libFuzzer over map operations for 60 s.
 if(NOT VMPP_SANITIZE)
   find_program(VMPP_CLANGXX NAMES clang++-14 clang++)
   set(_clang "")
@@ -365,6 +366,15 @@ if(NOT VMPP_SANITIZE)
                    -P ${CMAKE_CURRENT_SOURCE_DIR}/cmake/sanitizer_check.cmake)
   # The two longest tests start first so that -j2 overlaps them with the rest.
   set_tests_properties(sanitizers_asan_ubsan_unit_tests PROPERTIES TIMEOUT 1800 COST 10000)
+  # The odometries' worker threads under ThreadSanitizer (about 2 s to build and run).
+  set(_tsan_cxx ${CMAKE_CXX_COMPILER})
+  if(VMPP_CLANGXX)
+    set(_tsan_cxx ${VMPP_CLANGXX})
+  endif()
+  add_test(NAME sanitizers_tsan_worker_pool
+           COMMAND ${CMAKE_COMMAND} -DSRC=${PROJECT_SOURCE_DIR} -DBIN=${CMAKE_BINARY_DIR}/tsan -DCXX=${_tsan_cxx}
+                   -P ${CMAKE_CURRENT_SOURCE_DIR}/cmake/tsan_check.cmake)
+  set_tests_properties(sanitizers_tsan_worker_pool PROPERTIES TIMEOUT 300)
   if(VMPP_CLANGXX)
     add_test(NAME fuzz_voxel_map_60s
              COMMAND ${CMAKE_COMMAND} -DSRC=${PROJECT_SOURCE_DIR} -DBIN=${CMAKE_BINARY_DIR}/fuzz -DCLANG=${VMPP_CLANGXX}
