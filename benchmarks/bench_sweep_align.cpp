@@ -79,6 +79,13 @@ const Fixture& fixture() {
   return f;
 }
 
+// Both alignments' arguments: shared_plane_errors 0 and 1, each on one and two threads.
+void alignArgs(benchmark::internal::Benchmark* b) {
+  b->ArgNames({"shared_plane_errors", "threads"});
+  for (const int shared : {0, 1})
+    for (const int threads : {1, 2}) b->Args({shared, threads});
+}
+
 // Args: AlignSettings::shared_plane_errors (1, the default: the covariance of the last iteration
 // counts the errors the residuals of one plane share; 0: H⁻¹) and AlignSettings::threads (the
 // workspace keeps them from call to call, as the odometry does; the result is the same for any
@@ -98,13 +105,7 @@ void BM_RigidAlign(benchmark::State& state) {
   state.counters["residuals"] = double(r.residuals);
   state.counters["iterations"] = r.iterations;
 }
-BENCHMARK(BM_RigidAlign)
-    ->ArgNames({"shared_plane_errors", "threads"})
-    ->Args({0, 1})
-    ->Args({0, 2})
-    ->Args({1, 1})
-    ->Args({1, 2})
-    ->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_RigidAlign)->Apply(alignArgs)->Unit(benchmark::kMillisecond);
 
 // One matching pass over the sweep in ChunkedResiduals' chunks (the part of every iteration that
 // the threads share), Arg: threads; against the serial matchAll of the same points.
@@ -152,13 +153,7 @@ void BM_SweepAlign(benchmark::State& state) {
   state.counters["residuals"] = double(r.end.residuals);
   state.counters["iterations"] = r.end.iterations;
 }
-BENCHMARK(BM_SweepAlign)
-    ->ArgNames({"shared_plane_errors", "threads"})
-    ->Args({0, 1})
-    ->Args({0, 2})
-    ->Args({1, 1})
-    ->Args({1, 2})
-    ->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_SweepAlign)->Apply(alignArgs)->Unit(benchmark::kMillisecond);
 
 // The overload without the per-point buffer, which allocates it (144 bytes a point) on every call.
 void BM_SweepAlignOwnBuffer(benchmark::State& state) {

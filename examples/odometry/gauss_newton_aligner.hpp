@@ -173,6 +173,34 @@ inline bool sharedPlanePoseCovariance(const ChunkedResiduals& residuals, const E
   return shared.covariance(H, prior_information, cov);
 }
 
+/// One matching pass of `cloud_body` at T_world_body into workspace.residuals, with its
+/// huberNormalEquations: each chunk's part is formed on the thread that matched it (on `pool`, or
+/// the calling thread without one) and the parts are added in chunk order, so H and g are
+/// bitwise the same for any thread count. Each part is summed in locals and stored once: parts
+/// share no cache line (NormalEquations), but summing into one would write to memory at every
+/// residual. Returns the residual count.
+template <typename Cloud>
+std::size_t matchHuberNormalEquations(const vmpp::PointToPlaneMatcher<double>& matcher, const Cloud& cloud_body,
+                                      const Eigen::Isometry3d& T_world_body, const vmpp::PointNoiseModeld& noise,
+                                      const Eigen::Matrix<double, 6, 6>& cov_gate, double huber_k,
+                                      AlignWorkspace& workspace, WorkerPool* pool, Eigen::Matrix<double, 6, 6>& H,
+                                      Eigen::Matrix<double, 6, 1>& g) {
+  const std::size_t n = vmpp::PointCloudTraits<Cloud>::size(cloud_body);
+  std::vector<NormalEquations<6>>& parts = workspace.rigid_parts;
+  if (parts.size() < ChunkedResiduals::chunksFor(n)) parts.resize(ChunkedResiduals::chunksFor(n));
+  workspace.residuals.match(
+      matcher, cloud_body, n, T_world_body, noise, &cov_gate, pool, [](std::size_t, std::size_t, std::size_t) {},
+      [&](std::size_t k, const std::vector<vmpp::PointToPlaneResidual<double>>& chunk) {
+        Eigen::Matrix<double, 6, 6> Hk;
+        Eigen::Matrix<double, 6, 1> gk;
+        huberNormalEquations(chunk, cov_gate, huber_k, Hk, gk);
+        parts[k].H = Hk;
+        parts[k].g = gk;
+      });
+  sumInOrder(parts, workspace.residuals.chunks(), H, g);
+  return workspace.residuals.size();
+}
+
 /// Aligns `cloud_body` to the map from the initial guess T_world_body. `workspace` holds the
 /// matcher's output, overwritten every iteration (it keeps the last iteration's residuals), and the
 /// threads: pass the same one on every call (a member of the odometry) and, once it has grown to a
@@ -183,11 +211,7 @@ template <typename Cloud>
 AlignResult alignToMap(const vmpp::PointToPlaneMatcher<double>& matcher, const Cloud& cloud_body,
                        const vmpp::PointNoiseModeld& noise, const Eigen::Isometry3d& T_init, const AlignSettings& s,
                        AlignWorkspace& workspace, const PosePrior* pose_prior = nullptr) {
-  using Traits = vmpp::PointCloudTraits<Cloud>;
-  const std::size_t n = Traits::size(cloud_body);
-  ChunkedResiduals& residuals = workspace.residuals;
-  std::vector<NormalEquations<6>>& parts = workspace.rigid_parts;
-  if (parts.size() < ChunkedResiduals::chunksFor(n)) parts.resize(ChunkedResiduals::chunksFor(n));
+  const ChunkedResiduals& residuals = workspace.residuals;
   WorkerPool* pool = workspace.pool(s.threads);
   AlignResult res;
   res.T_world_body = T_init;
@@ -198,26 +222,14 @@ AlignResult alignToMap(const vmpp::PointToPlaneMatcher<double>& matcher, const C
   res.covariance = prior;  // what is known of the pose until a step is solved
   for (int it = 0; it < s.max_iterations; ++it) {
     res.iterations = it + 1;
-    // Each chunk's part of the normal equations where it was matched; the parts added in order.
-    // The part is summed in locals and stored once: parts[k] shares no cache line with another
-    // thread's chunk, but summing into it would write to memory at every residual.
-    residuals.match(
-        matcher, cloud_body, n, res.T_world_body, noise, &cov_gate, pool, [](std::size_t, std::size_t, std::size_t) {},
-        [&](std::size_t k, const std::vector<vmpp::PointToPlaneResidual<double>>& chunk) {
-          Eigen::Matrix<double, 6, 6> Hk;
-          Eigen::Matrix<double, 6, 1> gk;
-          huberNormalEquations(chunk, cov_gate, s.huber_k, Hk, gk);
-          parts[k].H = Hk;
-          parts[k].g = gk;
-        });
+    Eigen::Matrix<double, 6, 6> H;
+    Eigen::Matrix<double, 6, 1> g;
+    matchHuberNormalEquations(matcher, cloud_body, res.T_world_body, noise, cov_gate, s.huber_k, workspace, pool, H, g);
     res.residuals = residuals.size();
     if (residuals.size() < 6) {
       if (pose_prior) res.points_over_prior_information.setZero();  // no step: the points told nothing
       return res;
     }
-    Eigen::Matrix<double, 6, 6> H;
-    Eigen::Matrix<double, 6, 1> g;
-    sumInOrder(parts, residuals.chunks(), H, g);
     const Eigen::SelfAdjointEigenSolver<Eigen::Matrix<double, 6, 6>> es(H, Eigen::EigenvaluesOnly);
     res.relative_min_information = es.eigenvalues()(0) / es.eigenvalues()(5);
     // The prior's terms, kept apart: the shared-plane covariance needs its information alone.

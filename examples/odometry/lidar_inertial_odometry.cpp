@@ -88,9 +88,7 @@ IeskfUpdateResult ieskfUpdate(const vmpp::PointToPlaneMatcher<double>& matcher, 
                               const vmpp::PointNoiseModeld& noise, const NavState& prior, const Matrix18d& P_prior,
                               const LioSettings& s, AlignWorkspace& workspace) {
   IeskfUpdateResult out;
-  ChunkedResiduals& res = workspace.residuals;
-  std::vector<NormalEquations<6>>& parts = workspace.rigid_parts;
-  if (parts.size() < ChunkedResiduals::chunksFor(scan.size())) parts.resize(ChunkedResiduals::chunksFor(scan.size()));
+  const ChunkedResiduals& res = workspace.residuals;
   WorkerPool* pool = workspace.pool(s.threads);
   const Matrix18d I18 = Matrix18d::Identity();
   const Matrix18d P_inv = P_prior.ldlt().solve(I18);
@@ -100,21 +98,10 @@ IeskfUpdateResult ieskfUpdate(const vmpp::PointToPlaneMatcher<double>& matcher, 
   for (int it = 0; it < s.max_iterations; ++it) {
     out.iterations = it + 1;
     cov_gate = A.ldlt().solve(I18).topLeftCorner<6, 6>();
-    // Each chunk's part of HᵀWH and HᵀWz where it was matched, the parts added in order (the
-    // rigid aligner's scheme, alignToMap).
-    res.match(
-        matcher, scan, scan.size(), xk.pose(), noise, &cov_gate, pool, [](std::size_t, std::size_t, std::size_t) {},
-        [&](std::size_t k, const std::vector<vmpp::PointToPlaneResidual<double>>& chunk) {
-          Eigen::Matrix<double, 6, 6> Hk;
-          Eigen::Matrix<double, 6, 1> gk;
-          huberNormalEquations(chunk, cov_gate, s.huber_k, Hk, gk);
-          parts[k].H = Hk;
-          parts[k].g = gk;
-        });
-    out.residuals = res.size();
     Eigen::Matrix<double, 6, 6> HtWH;
     Eigen::Matrix<double, 6, 1> HtWz;
-    sumInOrder(parts, res.chunks(), HtWH, HtWz);
+    out.residuals = matchHuberNormalEquations(matcher, scan, xk.pose(), noise, cov_gate, s.huber_k, workspace, pool,
+                                              HtWH, HtWz);
     A = P_inv;
     A.topLeftCorner<6, 6>() += HtWH;
     Vector18d b = P_inv * xk.minus(prior);
