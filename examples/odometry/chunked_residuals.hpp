@@ -6,9 +6,9 @@
 // part of the normal equations there, while the residuals are still in its cache. The caller then
 // adds the chunks' parts in chunk order. The chunks' bounds depend on the point count alone, never
 // on the threads, so the sums, and every result built on them, are bitwise the same for one thread
-// or many. (Copying the helpers' 192-byte residuals into one vector took back what the second
-// thread had gained: on the 2-core VM, matching 20 000 points took 1.02 ms on one thread, 0.47 ms on
-// two into separate buffers, 1.19 ms with the copy; README, "LiDAR-only odometry".)
+// or many. (Copying the helpers' 192-byte residuals into one vector after them, as
+// vmpp::matchAllParallel does, took back what the second thread had gained: `vmpp_lo --threads 2`
+// was no faster on `balm_dev` than one thread; README, "LiDAR-only odometry".)
 #pragma once
 
 #include <algorithm>
@@ -30,7 +30,9 @@ class ChunkedResiduals {
  public:
   using Residual = vmpp::PointToPlaneResidual<double>;
   /// Points per chunk: a fixed part of the summation order (changing it changes the last bits of
-  /// every alignment). 512 gives the fine level of a 7000-point scan 14 chunks to share out.
+  /// every alignment). 256 gives the coarse levels of a 7000-point scan (every 4th point) 7 chunks
+  /// to share out, the fine level 28, and a 2416-point sweep 10 (512 gave it 5, which two threads
+  /// share 3 : 2).
   static constexpr std::size_t kChunkPoints = 256;
 
   /// Chunks for n points.
