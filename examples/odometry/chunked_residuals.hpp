@@ -127,16 +127,18 @@ void sumInOrder(const std::vector<NormalEquations<N>>& parts, std::size_t chunks
 /// What an alignment works in, kept by the caller between calls so that steady alignments
 /// allocate nothing: the residual chunks, each chunk's part of the normal equations, and the
 /// worker threads (started on first use for AlignSettings::threads > 1, and again only when that
-/// count changes).
+/// count or the polling time changes).
 struct AlignWorkspace {
   ChunkedResiduals residuals;
   std::vector<NormalEquations<6>> rigid_parts;   ///< alignToMap's, one per chunk
   std::vector<NormalEquations<12>> sweep_parts;  ///< alignSweepToMap's
 
-  /// The pool for `threads`, or none for 1.
-  WorkerPool* pool(unsigned threads) {
+  /// The pool for `threads` whose helpers poll for poll_us before they sleep (WorkerPool), or
+  /// none for 1.
+  WorkerPool* pool(unsigned threads, unsigned poll_us = 100) {
     if (threads <= 1) return nullptr;
-    if (!pool_ || pool_->threads() != threads) pool_ = std::make_unique<WorkerPool>(threads);
+    if (!pool_ || pool_->threads() != threads || pool_->spinMicroseconds() != poll_us)
+      pool_ = std::make_unique<WorkerPool>(threads, poll_us);
     return pool_.get();
   }
 

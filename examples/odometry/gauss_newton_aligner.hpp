@@ -34,6 +34,10 @@ struct AlignSettings {
   /// (chunked_residuals.hpp; the threads are kept in the caller's AlignWorkspace); 1 works on the
   /// calling thread. The result is bitwise the same for any count.
   unsigned threads = 1;
+  /// With threads > 1: how long a helper polls for the next pass before it sleeps, µs (WorkerPool).
+  /// 0 sleeps at once: less CPU time while the caller works alone, and every pass then waits
+  /// about 20 µs to wake the helpers.
+  unsigned thread_poll_us = 100;
   /// The result's covariance counts the error that the residuals on one plane share
   /// (shared_plane_covariance.hpp: H⁻¹ M H⁻¹); false gives H⁻¹, which takes each residual's plane
   /// error as its own and is too small where many points match few planes.
@@ -212,7 +216,7 @@ AlignResult alignToMap(const vmpp::PointToPlaneMatcher<double>& matcher, const C
                        const vmpp::PointNoiseModeld& noise, const Eigen::Isometry3d& T_init, const AlignSettings& s,
                        AlignWorkspace& workspace, const PosePrior* pose_prior = nullptr) {
   const ChunkedResiduals& residuals = workspace.residuals;
-  WorkerPool* pool = workspace.pool(s.threads);
+  WorkerPool* pool = workspace.pool(s.threads, s.thread_poll_us);
   AlignResult res;
   res.T_world_body = T_init;
   Eigen::Matrix<double, 6, 6> prior = Eigen::Matrix<double, 6, 6>::Zero();

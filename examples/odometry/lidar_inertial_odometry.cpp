@@ -89,7 +89,7 @@ IeskfUpdateResult ieskfUpdate(const vmpp::PointToPlaneMatcher<double>& matcher, 
                               const LioSettings& s, AlignWorkspace& workspace) {
   IeskfUpdateResult out;
   const ChunkedResiduals& res = workspace.residuals;
-  WorkerPool* pool = workspace.pool(s.threads);
+  WorkerPool* pool = workspace.pool(s.threads, s.thread_poll_us);
   const Matrix18d I18 = Matrix18d::Identity();
   const Matrix18d P_inv = P_prior.ldlt().solve(I18);
   NavState xk = prior;

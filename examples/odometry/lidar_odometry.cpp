@@ -14,6 +14,7 @@ namespace vmpp_examples {
 LidarOdometry::LidarOdometry(const LidarOdometrySettings& s) : s_(s) {
   s_.validate();
   s_.align.threads = s_.threads;
+  s_.align.thread_poll_us = s_.thread_poll_us;
   fine_ = std::make_unique<vmpp::VoxelMapd>(s_.map);
   fine_matcher_ = std::make_unique<vmpp::PointToPlaneMatcher<double>>(*fine_);
   for (const double v : s_.coarse_voxels_m) {
@@ -84,7 +85,7 @@ ScanResult LidarOdometry::insert(const std::vector<Eigen::Vector3d>& scan_body, 
   vmpp::InsertResult fine;
   if (s_.threads > 1 && !coarse_.empty()) {
     // The maps are independent: the fine map on one worker, the coarse ones on another.
-    workspace_.pool(s_.threads)->run(2, [&](std::size_t k) {
+    workspace_.pool(s_.threads, s_.thread_poll_us)->run(2, [&](std::size_t k) {
       if (k == 0) {
         fine = fine_->insert(scan_body, aligned.T_world_body, noise_, aligned.covariance);
       } else {

@@ -172,10 +172,16 @@ struct LidarOdometrySettings {
   /// the coarse maps on a second thread while the fine map takes the scan. The threads are started
   /// once and kept (WorkerPool). Poses, covariances and maps are bitwise the same for any count.
   unsigned threads = 1;
+  /// With threads > 1: how long a helper polls for the next pass before it sleeps, µs
+  /// (AlignSettings::thread_poll_us; align.thread_poll_us is set from it); 0 saves CPU time at
+  /// about 20 µs of wake-up per pass. Results are the same for any value.
+  unsigned thread_poll_us = 100;
 
   void validate() const {
     map.validate();
     if (threads < 1 || threads > 64) throw std::invalid_argument("LidarOdometrySettings::threads must be in [1, 64]");
+    if (thread_poll_us > 100000)
+      throw std::invalid_argument("LidarOdometrySettings::thread_poll_us must be in [0, 100000] (at most 0.1 s)");
     for (const double v : coarse_voxels_m)
       if (!(v > map.voxel_size_m))
         throw std::invalid_argument("LidarOdometrySettings::coarse_voxels_m must all exceed the fine voxel size");
@@ -383,7 +389,7 @@ class LidarOdometry {
   /// (no pose uncertainty): how well a candidate start pose fits, before any step is taken.
   std::size_t fineSupport(const Eigen::Isometry3d& T) {
     return workspace_.residuals.match(*fine_matcher_, sparse_, sparse_.size(), T, noise_, nullptr,
-                                      workspace_.pool(s_.threads));
+                                      workspace_.pool(s_.threads, s_.thread_poll_us));
   }
 
   /// The fine level's settings: after coarse levels its prior starts at fine_prior_scale · widen of

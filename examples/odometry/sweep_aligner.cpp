@@ -30,7 +30,7 @@ SweepAlignResult alignSweepToMap(const vmpp::PointToPlaneMatcher<double>& matche
   ChunkedResiduals& residuals = workspace.residuals;
   std::vector<NormalEquations<12>>& parts = workspace.sweep_parts;
   if (parts.size() < ChunkedResiduals::chunksFor(n)) parts.resize(ChunkedResiduals::chunksFor(n));
-  WorkerPool* pool = workspace.pool(a.threads);
+  WorkerPool* pool = workspace.pool(a.threads, a.thread_poll_us);
   // Each point's Exp(sφ) and J_r(sφ), computed once per iteration where the point is placed and
   // used again by its residual's Jacobian.
   rotations.resize(n);

@@ -84,6 +84,11 @@ int main(int argc, char** argv) {
                  "threads for matching and the normal equations at every iterate (the results are the same for any count)")
       ->check(CLI::Range(1u, 64u))
       ->capture_default_str();
+  app.add_option("--thread-poll-us", lio.thread_poll_us,
+                 "with --threads > 1: microseconds a helper thread polls for the next pass before it sleeps (0: "
+                 "sleep at once, less CPU time; the results are the same)")
+      ->check(CLI::Range(0u, 100000u))
+      ->capture_default_str();
   app.add_option("--max-voxels", lio.map.max_voxels, "memory bound: most voxels the map keeps (0: unbounded)");
   app.add_option("--fusion", fusion, "father fusion: exact, information or trace")
       ->check(CLI::IsMember({"exact", "information", "trace"}));
@@ -192,7 +197,7 @@ int main(int argc, char** argv) {
        << ", \"scene\": \"" << (kitti_dir.empty() ? scene : std::string("kitti")) << "\", \"lidar\": \""
        << (kitti_dir.empty() ? lidar : std::string("unknown"))
        << "\", \"change_detection\": " << lio.map.change_hits << ", \"downsample_merge_m\": " << lio.downsample_merge_m
-       << ", \"shared_plane_errors\": " << (lio.shared_plane_errors ? "true" : "false") << ", \"threads\": " << lio.threads
+       << ", \"shared_plane_errors\": " << (lio.shared_plane_errors ? "true" : "false") << ", \"threads\": " << lio.threads << ", \"thread_poll_us\": " << lio.thread_poll_us
        << ", \"merging\": " << (no_merging ? "false" : "true") << ", \"assign_by_projection\": " << (lio.map.assign_by_projection ? "true" : "false") << ", \"fusion\": \"" << fusion << "\"}";
     if (!summary_path.empty()) {
       std::ofstream sf(summary_path);

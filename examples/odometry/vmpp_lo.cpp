@@ -155,6 +155,11 @@ int main(int argc, char** argv) {
                  "threads for matching and the normal equations, and for filling the coarse maps beside the fine one (the results are the same for any count)")
       ->check(CLI::Range(1u, 64u))
       ->capture_default_str();
+  app.add_option("--thread-poll-us", lo.thread_poll_us,
+                 "with --threads > 1: microseconds a helper thread polls for the next pass before it sleeps (0: "
+                 "sleep at once, less CPU time; the results are the same)")
+      ->check(CLI::Range(0u, 100000u))
+      ->capture_default_str();
   double scan_period_s = 0;
   app.add_option("--scan-period", scan_period_s,
                  "time between scans for the motion plausibility test, s (default: the median step of DIR/times.txt, "
@@ -506,7 +511,7 @@ int main(int argc, char** argv) {
        << ", \"downsample_merge_m\": " << merge_m
        << ", \"static_scans\": " << static_scans
        << ", \"standstill\": \"" << (static_start_s > 0 ? "static-start" : standstill) << "\""
-       << ", \"threads\": " << lo.threads << ", \"change_detection\": " << map_settings.change_hits
+       << ", \"threads\": " << lo.threads << ", \"thread_poll_us\": " << lo.thread_poll_us << ", \"change_detection\": " << map_settings.change_hits
        << ", \"reopened_voxels\": " << reopened << ", \"restarted_voxels\": " << restarted << ", \"merging\": " << (no_merging ? "false" : "true") << ", \"assign_by_projection\": " << (map_settings.assign_by_projection ? "true" : "false") << ", \"fusion\": \"" << fusion << "\"";
     if (map_at_reference && !scan_error_m.empty())
       js << ", \"map_at_reference\": true, \"scan_error_m_median\": " << percentile(scan_error_m, 0.5)

@@ -52,6 +52,7 @@ class WorkerPool {
   }
 
   unsigned threads() const noexcept { return threads_; }
+  unsigned spinMicroseconds() const noexcept { return spin_; }
 
   /// Calls job(k) once for every k in [0, count), spread over the threads as each becomes free,
   /// and returns when all calls have returned. Which thread runs which k is not fixed: a job

@@ -17,6 +17,7 @@
 #include "odometry/chunked_residuals.hpp"
 #include "odometry/gauss_newton_aligner.hpp"
 #include "odometry/lidar_inertial_odometry.hpp"
+#include "odometry/lidar_odometry.hpp"
 #include "odometry/worker_pool.hpp"
 #include "sim/simulator.hpp"
 
@@ -170,6 +171,14 @@ TEST_CASE("alignToMap: bitwise the same result on 1, 2 and 3 threads, and the po
     }
   }
   CHECK(ws.pool(1) == nullptr);
+  // Helpers that sleep at once between passes give the same result, from a new pool.
+  s.threads = 2;
+  s.thread_poll_us = 0;
+  const vmpp_examples::AlignResult asleep = vmpp_examples::alignToMap(matcher, room.scan, room.noise, T_start, s, ws);
+  CHECK(asleep.T_world_body.matrix() == one.T_world_body.matrix());
+  CHECK(asleep.covariance == one.covariance);
+  REQUIRE(ws.pool(2, 0) != nullptr);
+  CHECK(ws.pool(2, 0)->spinMicroseconds() == 0);
 }
 
 TEST_CASE("LidarInertialOdometry: two threads give the states of one", "[worker_pool][lio][sim]") {
@@ -178,6 +187,12 @@ TEST_CASE("LidarInertialOdometry: two threads give the states of one", "[worker_
   CHECK_THROWS_WITH(vmpp_examples::LidarInertialOdometry(bad), Catch::Contains("threads"));
   bad.threads = 65;
   CHECK_THROWS_WITH(vmpp_examples::LidarInertialOdometry(bad), Catch::Contains("threads"));
+  bad.threads = 2;
+  bad.thread_poll_us = 100001;
+  CHECK_THROWS_WITH(vmpp_examples::LidarInertialOdometry(bad), Catch::Contains("thread_poll_us"));
+  vmpp_examples::LidarOdometrySettings bad_lo;
+  bad_lo.thread_poll_us = 100001;
+  CHECK_THROWS_WITH(vmpp_examples::LidarOdometry(bad_lo), Catch::Contains("thread_poll_us"));
   // The simulated street with its noise: the static second, then the start of the drive.
   vmpp_sim::SimSettings ss;
   ss.scene = "street";
