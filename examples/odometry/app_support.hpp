@@ -1,5 +1,5 @@
-// vmpp examples — small helpers shared by the odometry apps: stage timing, percentiles, and the
-// call of the plot script.
+// vmpp examples — small helpers shared by the odometry apps: stage timing, percentiles, the call
+// of the plot script, and the thread options.
 #pragma once
 
 #include <algorithm>
@@ -8,7 +8,22 @@
 #include <string>
 #include <vector>
 
+#include <CLI/CLI.hpp>
+
 namespace vmpp_examples {
+
+/// --threads (1–64, what they do said by `threads_help`) and --thread-poll-us (0–100000, the
+/// WorkerPool's polling time) into the two settings.
+inline void addThreadOptions(CLI::App& app, unsigned& threads, unsigned& poll_us, const std::string& threads_help) {
+  app.add_option("--threads", threads, threads_help + " (the results are the same for any count)")
+      ->check(CLI::Range(1u, 64u))
+      ->capture_default_str();
+  app.add_option("--thread-poll-us", poll_us,
+                 "with --threads > 1: microseconds a helper thread polls for the next pass before it sleeps (0: "
+                 "sleep at once, less CPU time; the results are the same)")
+      ->check(CLI::Range(0u, 100000u))
+      ->capture_default_str();
+}
 
 using Clock = std::chrono::steady_clock;
 

@@ -80,15 +80,7 @@ int main(int argc, char** argv) {
                  "the updated covariance counts the error the points on one plane share (1) or is the information "
                  "form's (P^-1 + H^T W H)^-1 (0)")
       ->capture_default_str();
-  app.add_option("--threads", lio.threads,
-                 "threads for matching and the normal equations at every iterate (the results are the same for any count)")
-      ->check(CLI::Range(1u, 64u))
-      ->capture_default_str();
-  app.add_option("--thread-poll-us", lio.thread_poll_us,
-                 "with --threads > 1: microseconds a helper thread polls for the next pass before it sleeps (0: "
-                 "sleep at once, less CPU time; the results are the same)")
-      ->check(CLI::Range(0u, 100000u))
-      ->capture_default_str();
+  vmpp_examples::addThreadOptions(app, lio.threads, lio.thread_poll_us, "threads for matching and the normal equations at every iterate");
   app.add_option("--max-voxels", lio.map.max_voxels, "memory bound: most voxels the map keeps (0: unbounded)");
   app.add_option("--fusion", fusion, "father fusion: exact, information or trace")
       ->check(CLI::IsMember({"exact", "information", "trace"}));

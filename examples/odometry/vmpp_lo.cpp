@@ -151,15 +151,8 @@ int main(int argc, char** argv) {
       ->capture_default_str();
   app.add_option("--fusion", fusion, "father fusion: exact, information or trace")
       ->check(CLI::IsMember({"exact", "information", "trace"}));
-  app.add_option("--threads", lo.threads,
-                 "threads for matching and the normal equations, and for filling the coarse maps beside the fine one (the results are the same for any count)")
-      ->check(CLI::Range(1u, 64u))
-      ->capture_default_str();
-  app.add_option("--thread-poll-us", lo.thread_poll_us,
-                 "with --threads > 1: microseconds a helper thread polls for the next pass before it sleeps (0: "
-                 "sleep at once, less CPU time; the results are the same)")
-      ->check(CLI::Range(0u, 100000u))
-      ->capture_default_str();
+  vmpp_examples::addThreadOptions(app, lo.threads, lo.thread_poll_us,
+                   "threads for matching and the normal equations, and for filling the coarse maps beside the fine one");
   double scan_period_s = 0;
   app.add_option("--scan-period", scan_period_s,
                  "time between scans for the motion plausibility test, s (default: the median step of DIR/times.txt, "
