@@ -10,10 +10,12 @@
 
 #include <CLI/CLI.hpp>
 
+#include "odometry/worker_pool.hpp"
+
 namespace vmpp_examples {
 
-/// --threads (1–64, what they do said by `threads_help`) and --thread-poll-us (0–100000, the
-/// WorkerPool's polling time) into the two settings.
+/// --threads (1–64, what they do said by `threads_help`) and --thread-poll-us (the WorkerPool's
+/// polling time, 0 to WorkerPool::kMaxSpinMicroseconds) into the two settings.
 inline void addThreadOptions(CLI::App& app, unsigned& threads, unsigned& poll_us, const std::string& threads_help) {
   app.add_option("--threads", threads, threads_help + " (the results are the same for any count)")
       ->check(CLI::Range(1u, 64u))
@@ -21,7 +23,7 @@ inline void addThreadOptions(CLI::App& app, unsigned& threads, unsigned& poll_us
   app.add_option("--thread-poll-us", poll_us,
                  "with --threads > 1: microseconds a helper thread polls for the next pass before it sleeps (0: "
                  "sleep at once, less CPU time; the results are the same)")
-      ->check(CLI::Range(0u, 100000u))
+      ->check(CLI::Range(0u, WorkerPool::kMaxSpinMicroseconds))
       ->capture_default_str();
 }
 

@@ -13,7 +13,6 @@
 
 #include <algorithm>
 #include <cstddef>
-#include <functional>
 #include <memory>
 #include <vector>
 
@@ -50,7 +49,7 @@ class ChunkedResiduals {
                     const Eigen::Matrix<double, 6, 6>* cov_pose, WorkerPool* pool, Before&& before, After&& after) {
     chunks_ = chunksFor(n);
     if (buffers_.size() < chunks_) buffers_.resize(chunks_);
-    const std::function<void(std::size_t)> job = [&](std::size_t k) {
+    const auto job = [&](std::size_t k) {
       const std::size_t begin = k * kChunkPoints, end = std::min(n, begin + kChunkPoints);
       before(k, begin, end);
       matcher.matchRange(cloud, begin, end, T_world_body, noise, buffers_[k], cov_pose);
@@ -80,7 +79,6 @@ class ChunkedResiduals {
   bool empty() const noexcept { return size_ == 0; }
   /// Chunks of the last match() (some may hold no residual).
   std::size_t chunks() const noexcept { return chunks_; }
-  const std::vector<Residual>& chunk(std::size_t k) const { return buffers_.at(k); }
 
   /// f(residual) for every residual of the last match(), in point order.
   template <typename F>
@@ -135,7 +133,7 @@ struct AlignWorkspace {
 
   /// The pool for `threads` whose helpers poll for poll_us before they sleep (WorkerPool), or
   /// none for 1.
-  WorkerPool* pool(unsigned threads, unsigned poll_us = 100) {
+  WorkerPool* pool(unsigned threads, unsigned poll_us = WorkerPool::kDefaultSpinMicroseconds) {
     if (threads <= 1) return nullptr;
     if (!pool_ || pool_->threads() != threads || pool_->spinMicroseconds() != poll_us)
       pool_ = std::make_unique<WorkerPool>(threads, poll_us);

@@ -37,7 +37,7 @@ struct AlignSettings {
   /// With threads > 1: how long a helper polls for the next pass before it sleeps, µs (WorkerPool).
   /// 0 sleeps at once: less CPU time while the caller works alone, and every pass then waits
   /// about 20 µs to wake the helpers.
-  unsigned thread_poll_us = 100;
+  unsigned thread_poll_us = WorkerPool::kDefaultSpinMicroseconds;
   /// The result's covariance counts the error that the residuals on one plane share
   /// (shared_plane_covariance.hpp: H⁻¹ M H⁻¹); false gives H⁻¹, which takes each residual's plane
   /// error as its own and is too small where many points match few planes.

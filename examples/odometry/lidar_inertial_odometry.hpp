@@ -77,7 +77,7 @@ struct LioSettings {
   unsigned threads = 1;
   /// With threads > 1: how long a helper polls for the next pass before it sleeps, µs
   /// (AlignSettings::thread_poll_us).
-  unsigned thread_poll_us = 100;
+  unsigned thread_poll_us = WorkerPool::kDefaultSpinMicroseconds;
 
   void validate() const {
     map.validate();
@@ -89,8 +89,9 @@ struct LioSettings {
     if (!(init_static_s > 0)) throw std::invalid_argument("LioSettings::init_static_s must be > 0");
     if (!T_body_lidar.matrix().allFinite()) throw std::invalid_argument("LioSettings::T_body_lidar must be finite");
     if (threads < 1 || threads > 64) throw std::invalid_argument("LioSettings::threads must be in [1, 64]");
-    if (thread_poll_us > 100000)
-      throw std::invalid_argument("LioSettings::thread_poll_us must be in [0, 100000] (at most 0.1 s)");
+    if (thread_poll_us > WorkerPool::kMaxSpinMicroseconds)
+      throw std::invalid_argument("LioSettings::thread_poll_us must be in [0, " +
+                                  std::to_string(WorkerPool::kMaxSpinMicroseconds) + "] µs");
   }
 };
 

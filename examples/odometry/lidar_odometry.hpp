@@ -43,6 +43,7 @@
 #include <limits>
 #include <memory>
 #include <stdexcept>
+#include <string>
 #include <unordered_map>
 #include <vector>
 
@@ -175,13 +176,14 @@ struct LidarOdometrySettings {
   /// With threads > 1: how long a helper polls for the next pass before it sleeps, µs
   /// (AlignSettings::thread_poll_us; align.thread_poll_us is set from it); 0 saves CPU time at
   /// about 20 µs of wake-up per pass. Results are the same for any value.
-  unsigned thread_poll_us = 100;
+  unsigned thread_poll_us = WorkerPool::kDefaultSpinMicroseconds;
 
   void validate() const {
     map.validate();
     if (threads < 1 || threads > 64) throw std::invalid_argument("LidarOdometrySettings::threads must be in [1, 64]");
-    if (thread_poll_us > 100000)
-      throw std::invalid_argument("LidarOdometrySettings::thread_poll_us must be in [0, 100000] (at most 0.1 s)");
+    if (thread_poll_us > WorkerPool::kMaxSpinMicroseconds)
+      throw std::invalid_argument("LidarOdometrySettings::thread_poll_us must be in [0, " +
+                                  std::to_string(WorkerPool::kMaxSpinMicroseconds) + "] µs");
     for (const double v : coarse_voxels_m)
       if (!(v > map.voxel_size_m))
         throw std::invalid_argument("LidarOdometrySettings::coarse_voxels_m must all exceed the fine voxel size");

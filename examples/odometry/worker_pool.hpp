@@ -13,10 +13,11 @@
 #include <cstddef>
 #include <cstdint>
 #include <exception>
-#include <functional>
+#include <memory>
 #include <mutex>
 #include <stdexcept>
 #include <thread>
+#include <type_traits>
 #include <utility>
 #include <vector>
 
@@ -31,9 +32,13 @@ namespace vmpp_examples {
 /// job.
 class WorkerPool {
  public:
+  /// The polling time the odometries' settings start from, and the most they accept (0.1 s), µs.
+  static constexpr unsigned kDefaultSpinMicroseconds = 100, kMaxSpinMicroseconds = 100000;
+
   /// Helpers poll for the next run() for spin_us microseconds before they sleep (0: sleep at once).
   /// Throws std::invalid_argument for 0 threads.
-  explicit WorkerPool(unsigned threads, unsigned spin_us = 100) : threads_(threads), spin_(spin_us) {
+  explicit WorkerPool(unsigned threads, unsigned spin_us = kDefaultSpinMicroseconds)
+      : threads_(threads), spin_(spin_us) {
     if (threads == 0) throw std::invalid_argument("WorkerPool: threads must be at least 1");
     helpers_.reserve(threads - 1);
     for (unsigned t = 1; t < threads; ++t) helpers_.emplace_back([this] { work(); });
@@ -59,13 +64,18 @@ class WorkerPool {
   /// that writes only what belongs to its k gives the same result for any thread count. The first
   /// exception a job throws is rethrown here, after the others have finished (the jobs not yet
   /// started are skipped).
-  void run(std::size_t count, const std::function<void(std::size_t)>& job) {
+  /// The job is called through a plain pointer to it (no std::function, which would allocate for
+  /// the aligners' closures on every pass).
+  template <typename Job>
+  void run(std::size_t count, Job&& job) {
     if (count == 0) return;
     if (helpers_.empty() || count == 1) {
       for (std::size_t k = 0; k < count; ++k) job(k);
       return;
     }
-    job_ = &job;
+    using J = std::remove_reference_t<Job>;
+    job_ = const_cast<void*>(static_cast<const void*>(std::addressof(job)));
+    call_ = [](void* j, std::size_t k) { (*static_cast<J*>(j))(k); };
     count_ = count;
     error_ = nullptr;
     next_.store(0, std::memory_order_relaxed);
@@ -112,13 +122,14 @@ class WorkerPool {
   /// Runs the current run()'s jobs until none is left; an exception stops the handing out and is
   /// kept.
   void take() {
-    const std::function<void(std::size_t)>& job = *job_;
+    void* const job = job_;
+    void (*const call)(void*, std::size_t) = call_;
     const std::size_t count = count_;
     for (;;) {
       const std::size_t k = next_.fetch_add(1, std::memory_order_relaxed);
       if (k >= count) return;
       try {
-        job(k);
+        call(job, k);
       } catch (...) {
         std::lock_guard<std::mutex> lock(m_);
         if (!error_) error_ = std::current_exception();
@@ -154,7 +165,8 @@ class WorkerPool {
   std::condition_variable wake_, done_;
   // Written by run() before the generation is raised (release), read by the helpers after they see
   // it (acquire).
-  const std::function<void(std::size_t)>* job_ = nullptr;
+  void* job_ = nullptr;
+  void (*call_)(void*, std::size_t) = nullptr;
   std::size_t count_ = 0;
   std::exception_ptr error_;
   std::atomic<std::size_t> next_{0};
