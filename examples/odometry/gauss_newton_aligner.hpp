@@ -224,6 +224,7 @@ AlignResult alignToMap(const vmpp::PointToPlaneMatcher<double>& matcher, const C
   prior.bottomRightCorner<3, 3>().diagonal().setConstant(s.prior_translation_sigma_m * s.prior_translation_sigma_m);
   Eigen::Matrix<double, 6, 6> cov_gate = prior;
   res.covariance = prior;  // what is known of the pose until a step is solved
+  Eigen::Matrix<double, 6, 1> last_delta = Eigen::Matrix<double, 6, 1>::Zero();
   for (int it = 0; it < s.max_iterations; ++it) {
     res.iterations = it + 1;
     Eigen::Matrix<double, 6, 6> H;
@@ -246,10 +247,20 @@ AlignResult alignToMap(const vmpp::PointToPlaneMatcher<double>& matcher, const C
       g += prior_g;
     }
     const Eigen::LDLT<Eigen::Matrix<double, 6, 6>> ldlt(H);
-    const Eigen::Matrix<double, 6, 1> delta = -ldlt.solve(g);
+    Eigen::Matrix<double, 6, 1> delta = -ldlt.solve(g);
     if (!delta.allFinite()) return res;
-    const bool converged =
-        delta.head<3>().norm() < s.converged_rotation_rad && delta.tail<3>().norm() < s.converged_translation_m;
+    // Re-matching can alternate between two associations of equal merit (a point at the gate of a
+    // plane, or on the border of two voxels' planes): the step then flips sign from one iteration
+    // to the next and never falls below the thresholds. As in alignSweepToMap, a small step that
+    // undoes the last one ends the iterations halfway between the two. Measured: a floor and two
+    // walls of noise-free points on voxel faces, aligned to their own map, 2-cycle of 1.4·10⁻⁴ m.
+    const bool small =
+        delta.head<3>().norm() < 10 * s.converged_rotation_rad && delta.tail<3>().norm() < 10 * s.converged_translation_m;
+    const bool flipped = it > 0 && (delta + last_delta).norm() < 0.1 * delta.norm();
+    if (small && flipped) delta *= 0.5;
+    last_delta = delta;
+    const bool converged = (small && flipped) || (delta.head<3>().norm() < s.converged_rotation_rad &&
+                                                  delta.tail<3>().norm() < s.converged_translation_m);
     Eigen::Matrix3d R = res.T_world_body.linear() * vmpp::so3Exp<double>(delta.head<3>());
     const Eigen::JacobiSVD<Eigen::Matrix3d> svd(R, Eigen::ComputeFullU | Eigen::ComputeFullV);
     R = svd.matrixU() * svd.matrixV().transpose();  // keep R orthonormal
