@@ -61,6 +61,22 @@ void BM_FitWithCovariance(benchmark::State& state) {
   state.SetItemsProcessed(state.iterations());
 }
 
+/// The same fit without the excess-scatter test (PlaneFitSettings::count_excess_scatter = false):
+/// what the test adds to a fit.
+template <typename S>
+void BM_FitWithoutExcessScatter(benchmark::State& state) {
+  const auto d = makeData<S>(50, 0.5);
+  vmpp::PlaneAccumulator<S> acc;
+  for (std::size_t i = 0; i < d.p.size(); ++i) acc.add(d.p[i], d.cov[i]);
+  vmpp::PlaneFitSettings<S> settings;
+  settings.count_excess_scatter = false;
+  for (auto _ : state) {
+    auto fit = acc.fit(settings);
+    benchmark::DoNotOptimize(fit);
+  }
+  state.SetItemsProcessed(state.iterations());
+}
+
 /// Baseline: same fit, covariance as the explicit per-point sum over the 50 stored points.
 template <typename S>
 void BM_FitPerPointCovarianceBaseline(benchmark::State& state) {
@@ -98,6 +114,8 @@ BENCHMARK_TEMPLATE(BM_Add, float);
 BENCHMARK_TEMPLATE(BM_Add, double);
 BENCHMARK_TEMPLATE(BM_FitWithCovariance, float);
 BENCHMARK_TEMPLATE(BM_FitWithCovariance, double);
+BENCHMARK_TEMPLATE(BM_FitWithoutExcessScatter, float);
+BENCHMARK_TEMPLATE(BM_FitWithoutExcessScatter, double);
 BENCHMARK_TEMPLATE(BM_FitPerPointCovarianceBaseline, float);
 BENCHMARK_TEMPLATE(BM_FitPerPointCovarianceBaseline, double);
 BENCHMARK_TEMPLATE(BM_Merge, float);

@@ -4,6 +4,7 @@
 // Monte Carlo NEES per main axis / near 45° / far from the origin, and degenerate input.
 #include <catch2/catch.hpp>
 
+#include <limits>
 #include <vector>
 
 #include <Eigen/Dense>
@@ -612,4 +613,127 @@ TEST_CASE("fit settings are validated and a forced main axis is honoured", "[acc
   const auto thin = acc.fit(strict);
   REQUIRE(thin.has_value());
   CHECK_FALSE(thin->planar);
+}
+
+namespace {
+
+/// `count` points of an edge: half on the face x = 0 (z in [gap, gap + leg]), half on the face
+/// z = 0 (x in [gap, gap + leg]), y in [0, 0.5], each with isotropic noise sigma. A 0.5 m voxel
+/// across the edge of a wall and a floor holds such a set.
+std::vector<NoisyPoint> edgePoints(std::mt19937_64& rng, int count, double gap, double leg, double sigma) {
+  std::vector<NoisyPoint> pts;
+  for (int i = 0; i < count; ++i) {
+    NoisyPoint np;
+    np.cov = sigma * sigma * Eigen::Matrix3d::Identity();
+    const double s = gap + vmpp_test::uniform(rng, 0.0, leg), y = vmpp_test::uniform(rng, 0.0, 0.5);
+    np.p = (i % 2 == 0 ? Eigen::Vector3d(0.0, y, s) : Eigen::Vector3d(s, y, 0.0)) +
+           vmpp_test::sampleGaussian<3>(rng, np.cov);
+    pts.push_back(np);
+  }
+  return pts;
+}
+
+}  // namespace
+
+TEMPLATE_TEST_CASE("excess scatter: about one plane in a hundred within its noise carries it",
+                   "[accumulator][excess]", float, double) {
+  // Patches of 5 to 60 points (the first fit of a voxel to a converged one), 1–3 cm noise of random
+  // shape, normals near an axis and near 45°. The test is one-sided at 2.33σ of the Wilson–Hilferty
+  // approximation (99 %); with each point's own noise shape the scatter is a weighted sum of χ²₁
+  // terms rather than a scaled χ², so the rate is near 1 % rather than exactly it.
+  using S = TestType;
+  auto rng = vmpp_test::makeRng(71);
+  const Eigen::Vector3d normals[] = {unitNormal(0.1, -0.05, 1.0), unitNormal(0.72, 0.03, 0.70)};
+  constexpr int kTrials = 4000;
+  int fits = 0, with_excess = 0;
+  double misfit_sum = 0.0;
+  for (int t = 0; t < kTrials; ++t) {
+    const int n = 5 + static_cast<int>(vmpp_test::uniform(rng, 0.0, 56.0));
+    const TruePlane tp{normals[t % 2], Eigen::Vector3d(1.0, -2.0, 0.5)};
+    vmpp::PlaneAccumulator<S> acc;
+    for (const auto& np : noisyPatch(rng, tp, n, 0.5, 0.01, 0.03))
+      REQUIRE(acc.add(np.p.template cast<S>(), np.cov.template cast<S>()));
+    const auto fit = acc.fit();
+    if (!fit) continue;
+    ++fits;
+    misfit_sum += double(fit->misfit);
+    const S e = fit->plane.excessScatterVariance();
+    CHECK(e >= S(0));
+    if (e > S(0)) ++with_excess;
+  }
+  const double rate = double(with_excess) / fits;
+  INFO(fits << " fits, " << with_excess << " with excess scatter (" << 100.0 * rate << " %), mean misfit "
+            << misfit_sum / fits);
+  REQUIRE(fits > kTrials * 9 / 10);
+  // Binomial at 1 %: σ of the rate over ~4000 fits is 0.16 %; the bounds leave room for the
+  // approximation (measured: see INFO).
+  CHECK(rate > 0.004);
+  CHECK(rate < 0.025);
+  CHECK(misfit_sum / fits == Approx(1.0).margin(0.05));  // T ≈ 1 for points on a plane
+}
+
+TEMPLATE_TEST_CASE("excess scatter: a voxel across an edge carries the scatter its noise does not explain",
+                   "[accumulator][excess]", float, double) {
+  // Legs of 20 cm from 5 cm off the edge, 2 cm noise: the points pass the 5 cm planarity test, and
+  // the fit is the plane through both faces at about 45°. The unexplained scatter is the noise-free
+  // set's own mean square about its plane.
+  using S = TestType;
+  auto rng = vmpp_test::makeRng(72);
+  constexpr int kTrials = 400, kPoints = 60;
+  constexpr double kSigma = 0.02;
+  // Noise-free: the same set's λ_min (its mean square about the best plane), from many points.
+  PlaneAccumulatord exact;
+  for (const auto& np : edgePoints(rng, 20000, 0.05, 0.2, 0.0)) REQUIRE(exact.add(np.p, Eigen::Matrix3d::Identity() * 1e-12));
+  const auto exact_fit = exact.fit();
+  REQUIRE(exact_fit.has_value());
+  const double model_m2 = exact_fit->eigenvalues(0);
+  double excess_sum = 0.0, z2_with = 0.0, z2_without = 0.0;
+  int planar = 0, tested = 0;
+  vmpp::PlaneFitSettings<S> off;
+  off.count_excess_scatter = false;
+  for (int t = 0; t < kTrials; ++t) {
+    vmpp::PlaneAccumulator<S> acc;
+    for (const auto& np : edgePoints(rng, kPoints, 0.05, 0.2, kSigma))
+      REQUIRE(acc.add(np.p.template cast<S>(), np.cov.template cast<S>()));
+    const auto fit = acc.fit();
+    const auto fit_off = acc.fit(off);
+    REQUIRE(fit.has_value());
+    REQUIRE(fit_off.has_value());
+    if (!fit->planar) continue;
+    ++planar;
+    CHECK(fit->misfit > S(2));
+    CHECK(fit_off->plane.excessScatterVariance() == S(0));
+    CHECK(fit_off->plane.params() == fit->plane.params());  // the setting changes σ_e² alone
+    excess_sum += double(fit->plane.excessScatterVariance());
+    // New points of the same edge against the fit: h²/σ_h², σ_h² = plane + point (+ σ_e²).
+    for (const auto& np : edgePoints(rng, 20, 0.05, 0.2, kSigma)) {
+      const vmpp::Vec3<S> p = np.p.template cast<S>();
+      const vmpp::Vec3<S> n = fit->plane.normal();
+      S var_plane;
+      const S h = fit->plane.signedDistanceAndVariance(p, var_plane);
+      const S var_point = n.dot(np.cov.template cast<S>() * n);
+      z2_with += double(h * h / (var_plane + var_point + fit->plane.excessScatterVariance()));
+      z2_without += double(h * h / (var_plane + var_point));
+      ++tested;
+    }
+  }
+  INFO(planar << " of " << kTrials << " fits planar; model scatter " << model_m2 << " m2, mean excess "
+              << excess_sum / planar << " m2; mean z2 of new points " << z2_with / tested << " with, "
+              << z2_without / tested << " without");
+  REQUIRE(planar > kTrials / 2);
+  // The estimate of the unexplained scatter: within 15 % of the noise-free set's.
+  CHECK(excess_sum / planar == Approx(model_m2).epsilon(0.15));
+  // What it is for: a new point's z² averages 1 with it (within 15 %), 3 or more without.
+  CHECK(z2_with / tested == Approx(1.0).epsilon(0.15));
+  CHECK(z2_without / tested > 3.0);
+}
+
+TEST_CASE("excess scatter settings are validated", "[accumulator][excess][settings]") {
+  vmpp::PlaneFitSettings<double> s;
+  s.excess_scatter_sigma = -1;
+  CHECK_THROWS_WITH(s.validate(), Catch::Contains("excess_scatter_sigma"));
+  s.excess_scatter_sigma = std::numeric_limits<double>::infinity();
+  CHECK_THROWS_WITH(s.validate(), Catch::Contains("excess_scatter_sigma"));
+  s.excess_scatter_sigma = 0;
+  CHECK_NOTHROW(s.validate());
 }

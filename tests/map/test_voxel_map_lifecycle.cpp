@@ -125,7 +125,12 @@ TEMPLATE_TEST_CASE("save/load round trip gives identical query and match results
   m2.matchAll(queries.p, T, noise, r2);
   REQUIRE(r1.size() == r2.size());
   REQUIRE(r1.size() > queries.p.size() / 2);
-  std::size_t same = 0;
+  std::size_t same = 0, with_excess = 0;
+  for (const auto& r : r1) with_excess += r.plane->excessScatterVariance() > S(0);
+  INFO(with_excess << " of " << r1.size() << " residuals against planes with excess scatter");
+  // Fathers fused in information form pool their kids' excess scatter (some kid fitted beyond its
+  // noise): the round trip carries σ_e² too.
+  CHECK(with_excess > 0);
   for (std::size_t i = 0; i < r1.size(); ++i)
     same += (r1[i].h == r2[i].h && r1[i].variance == r2[i].variance && r1[i].J_pose == r2[i].J_pose &&
              r1[i].father_id == r2[i].father_id && r1[i].point_index == r2[i].point_index)
@@ -334,7 +339,8 @@ TEMPLATE_TEST_CASE("an insert leaves the map that a refit after every point give
     if (!mb) continue;
     ++planes;
     if (mb->converged != ms->converged || mb->father_id != ms->father_id ||
-        mb->plane->params() != ms->plane->params() || mb->plane->covariance() != ms->plane->covariance())
+        mb->plane->params() != ms->plane->params() || mb->plane->covariance() != ms->plane->covariance() ||
+        mb->plane->excessScatterVariance() != ms->plane->excessScatterVariance())
       ++differ;
   }
   INFO(planes << " planes compared");

@@ -98,6 +98,36 @@ TEST_CASE("residual variance matches Monte Carlo of plane and point noise", "[re
   CHECK(vmpp_test::chi2MeanBand95(1, trials).contains(nees));
 }
 
+TEST_CASE("a plane's excess scatter adds to the residual variance and nothing else", "[residual][excess]") {
+  auto rng = vmpp_test::makeRng(103);
+  for (int trial = 0; trial < 20; ++trial) {
+    const vmpp::Axis k = static_cast<vmpp::Axis>(trial % 3);
+    const Eigen::Vector3d anchor = 2.0 * vmpp_test::gaussVec(rng);
+    const Eigen::Vector3d params(vmpp_test::uniform(rng, -0.7, 0.7), vmpp_test::uniform(rng, -0.7, 0.7), 0.2);
+    const Eigen::Matrix3d cov = vmpp_test::randomSpd<3>(rng, 1e-7, 1e-4);
+    const double excess = vmpp_test::uniform(rng, 1e-5, 1e-3);
+    const Planed plain(k, anchor, params, cov), blended(k, anchor, params, cov, excess);
+    CHECK(plain.excessScatterVariance() == 0.0);
+    CHECK(blended.excessScatterVariance() == excess);
+    // Carried through a change of anchor, of main axis and of scalar type.
+    CHECK(blended.reanchored(anchor + Eigen::Vector3d(0.3, -0.2, 0.1)).excessScatterVariance() == excess);
+    const auto other_axis = blended.withMainAxis(static_cast<vmpp::Axis>((trial + 1) % 3), nullptr, 0.0);
+    if (other_axis) CHECK(other_axis->excessScatterVariance() == excess);
+    CHECK(blended.cast<float>().excessScatterVariance() == static_cast<float>(excess));
+    const Eigen::Isometry3d T = randomPose(rng);
+    const Eigen::Vector3d p_body = 4.0 * vmpp_test::gaussVec(rng);
+    const Eigen::Matrix3d cov_body = vmpp_test::randomSpd<3>(rng, 1e-5, 1e-3);
+    const auto r0 = Matcher::evaluate(plain, p_body, T.linear(), T * p_body, cov_body);
+    const auto r1 = Matcher::evaluate(blended, p_body, T.linear(), T * p_body, cov_body);
+    CHECK(r1.variance == Approx(r0.variance + excess).epsilon(1e-12));
+    CHECK(r1.h == r0.h);
+    CHECK(r1.J_pose == r0.J_pose);
+    CHECK(r1.J_plane == r0.J_plane);
+    // The plane's own variance of h stays that of its parameters.
+    CHECK(blended.signedDistanceVariance(T * p_body) == plain.signedDistanceVariance(T * p_body));
+  }
+}
+
 TEST_CASE("the gate is two-sided: points far in front of and behind the plane are rejected", "[residual][gate]") {
   const auto map = floorMap(103);
   const Matcher matcher(map);

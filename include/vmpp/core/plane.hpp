@@ -25,6 +25,13 @@ struct HessianPlane {
 /// The anchor is a world point near the data: far from it (a, b, δ) stay well conditioned, which a
 /// plane anchored at the world origin is not (the reference code). Ω = (a, b, 1) in (u, v, w)
 /// order is the unnormalised normal; `omega()` returns it in xyz order. A value type.
+///
+/// Besides the covariance of its parameters a plane carries its excess scatter σ_e² (m²): how far
+/// the points it was fitted to scatter about it beyond what their noise explains (PlaneFit,
+/// PlaneFitSettings::count_excess_scatter). The surface is then not this plane to within the
+/// noise (two faces of an edge blended into one fit), and a new point of it departs from the plane
+/// by about that much more: residuals add σ_e² to their variance (PointToPlaneResidual). It is 0
+/// for a plane within its noise.
 template <typename Scalar>
 class Plane {
  public:
@@ -35,8 +42,13 @@ class Plane {
 
   /// The plane z = 0 through the origin with zero covariance.
   Plane() = default;
-  Plane(Axis main_axis, const Vector3& anchor, const Vector3& params, const Matrix3& covariance)
-      : axis_(main_axis), anchor_(anchor), params_(params), cov_(covariance) {
+  Plane(Axis main_axis, const Vector3& anchor, const Vector3& params, const Matrix3& covariance,
+        Scalar excess_scatter_variance = Scalar(0))
+      : axis_(main_axis),
+        anchor_(anchor),
+        params_(params),
+        cov_(covariance),
+        excess_scatter_variance_(excess_scatter_variance) {
     const Vector3 n = omega();
     inv_norm_ = Scalar(1) / n.norm();
     unit_normal_ = n * inv_norm_;
@@ -48,6 +60,10 @@ class Plane {
   const Vector3& params() const noexcept { return params_; }
   /// Covariance of (a, b, δ).
   const Matrix3& covariance() const noexcept { return cov_; }
+  /// σ_e², m²: the points' mean squared distance from the plane beyond their noise (see above);
+  /// 0 for a plane within its noise. Not part of covariance(): it is not an error of (a, b, δ)
+  /// but of the plane as a model of the surface, the same for every point of the surface.
+  Scalar excessScatterVariance() const noexcept { return excess_scatter_variance_; }
   Scalar a() const noexcept { return params_(0); }
   Scalar b() const noexcept { return params_(1); }
   Scalar delta() const noexcept { return params_(2); }
@@ -122,7 +138,7 @@ class Plane {
     Vector3 p = params_;
     p(2) = params_(2) + params_(0) * d(idx[0]) + params_(1) * d(idx[1]) + d(idx[2]);
     if (J_new_old) *J_new_old = J;
-    return Plane(axis_, new_anchor, p, J * cov_ * J.transpose());
+    return Plane(axis_, new_anchor, p, J * cov_ * J.transpose(), excess_scatter_variance_);
   }
 
   /// The same plane (same anchor) written for main axis `new_axis`: divide Ω by its new_axis
@@ -152,7 +168,7 @@ class Plane {
     J.row(1) = (G.row(idx2[1]) - p2(1) * G.row(k2)) / s;
     J.row(2) = (Eigen::Matrix<Scalar, 1, 3>(Scalar(0), Scalar(0), Scalar(1)) - p2(2) * G.row(k2)) / s;
     if (J_new_old) *J_new_old = J;
-    return Plane(new_axis, anchor_, p2, J * cov_ * J.transpose());
+    return Plane(new_axis, anchor_, p2, J * cov_ * J.transpose(), excess_scatter_variance_);
   }
 
   /// Hessian normal form (n̂, d) with n̂ᵀp + d = 0: n̂ = Ω/‖Ω‖, d = δ/‖Ω‖ − n̂ᵀ·anchor.
@@ -213,7 +229,7 @@ class Plane {
   template <typename NewScalar>
   Plane<NewScalar> cast() const {
     return Plane<NewScalar>(axis_, anchor_.template cast<NewScalar>(), params_.template cast<NewScalar>(),
-                            cov_.template cast<NewScalar>());
+                            cov_.template cast<NewScalar>(), static_cast<NewScalar>(excess_scatter_variance_));
   }
 
  private:
@@ -232,6 +248,7 @@ class Plane {
   Matrix3 cov_ = Matrix3::Zero();
   Vector3 unit_normal_ = Vector3::UnitZ();  // Ω/‖Ω‖, derived from axis_ and params_
   Scalar inv_norm_ = Scalar(1);              // 1/‖Ω‖
+  Scalar excess_scatter_variance_ = Scalar(0);  // σ_e², m²
 };
 
 using Planef = Plane<float>;

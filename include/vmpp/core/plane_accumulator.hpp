@@ -50,6 +50,24 @@ struct PlaneFitSettings {
   /// a pole), where the eq. 8 covariance reaches 1e11 and residual variances computed from it lose
   /// every digit, down to negative values.
   Scalar max_slope_variance = Scalar(1);
+  /// Excess scatter: the fit tests whether its points scatter about the plane more than their noise
+  /// explains, T = n̂ᵀSn̂ / ((W − 3)/W · n̂ᵀ(Σᵢ wᵢΣ_pᵢ)n̂) ~ χ²_{W−3}/(W − 3) for points on a plane (S the
+  /// scatter, W = Σwᵢ, three parameters fitted). A 0.5 m voxel across an edge holds two faces that
+  /// pass the planarity test (an L of 20 cm legs has λ_min ≈ (4 cm)²) and gives a plane up to 45°
+  /// off both: with 2 cm noise, T ≈ 4. When T is beyond the test, the plane carries
+  /// σ_e² = n̂ᵀSn̂/(W − 3) − n̂ᵀ(Σᵢ wᵢΣ_pᵢ)n̂/W, the unexplained mean square (Plane::excessScatterVariance),
+  /// which every residual against it adds to its variance; otherwise σ_e² = 0. In a simulated room
+  /// whose faces meet in the middle of voxels, the pose NEES of a rigid alignment is 7.37 for 6
+  /// without it (scan points within 0.3 m of an edge off by 1.4–2.3× their stated variance) and
+  /// 6.21 with it (300 trials, `ctest -R excess`). false: σ_e² = 0 always
+  /// (VoxelMap++'s model, where a residual's variance comes from the plane's parameters and the
+  /// point alone).
+  bool count_excess_scatter = true;
+  /// The test's one-sided threshold in standard deviations of the Wilson–Hilferty normal
+  /// approximation of χ²_{W−3}/(W − 3) (within 1 % of the exact quantile from 1 degree of freedom
+  /// up at this level): 2.33 ≈ 99 %, so a plane within its noise carries σ_e² in about one fit of
+  /// a hundred. 0 counts any positive excess.
+  Scalar excess_scatter_sigma = Scalar(2.33);
 
   /// Throws std::invalid_argument naming the offending field.
   void validate() const {
@@ -65,6 +83,8 @@ struct PlaneFitSettings {
       throw std::invalid_argument("vmpp::PlaneFitSettings::degenerate_eigenvalue_ratio must be in (0, 1)");
     if (!std::isfinite(max_slope_variance) || !(max_slope_variance > Scalar(0)))
       throw std::invalid_argument("vmpp::PlaneFitSettings::max_slope_variance must be finite and > 0");
+    if (!std::isfinite(excess_scatter_sigma) || excess_scatter_sigma < Scalar(0))
+      throw std::invalid_argument("vmpp::PlaneFitSettings::excess_scatter_sigma must be finite and >= 0");
   }
 };
 
@@ -85,6 +105,10 @@ struct PlaneFit {
   bool planar = false;
   /// Whether the errors-in-variables compensation was applied (PlaneFitSettings::compensate_noise_bias).
   bool noise_compensated = false;
+  /// T = n̂ᵀSn̂ / ((W − 3)/W · n̂ᵀ(Σᵢ wᵢΣ_pᵢ)n̂), the points' scatter along the normal over what their
+  /// noise explains (≈ 1 for points on a plane; PlaneFitSettings::count_excess_scatter); 0 with three
+  /// points or fewer, or without noise.
+  Scalar misfit = Scalar(0);
 };
 
 /// Incremental least-squares plane fitter (add → fit), the estimator of every voxel and father.
@@ -371,7 +395,22 @@ class PlaneAccumulator {
     if (!cov.allFinite() || !std::isfinite(a) || !std::isfinite(b) || !std::isfinite(delta)) return std::nullopt;
     if (!(std::max(cov(0, 0), cov(1, 1)) <= settings.max_slope_variance)) return std::nullopt;
 
-    out.plane = Plane<Scalar>(k, c, Vector3(a, b, delta), cov);
+    const Vector3 n_hat = omega * (Scalar(1) / omega.norm());  // as Plane computes its normal
+    Scalar excess = Scalar(0);
+    const Scalar dof = n_pts - Scalar(3);
+    const Scalar ssr = n_hat.dot(scatter_ * n_hat);  // Σᵢ wᵢ·(distance from the plane)², the plane through m
+    const Scalar noise = n_hat.dot(sumOfPointCovariances() * n_hat);
+    if (dof > Scalar(0) && noise > Scalar(0) && std::isfinite(ssr)) {
+      out.misfit = ssr * n_pts / (noise * dof);
+      if (settings.count_excess_scatter) {
+        // Wilson–Hilferty: (T)^(1/3) is about normal, mean 1 − 2/(9 dof), variance 2/(9 dof).
+        const Scalar c9 = Scalar(2) / (Scalar(9) * dof);
+        const Scalar z = (std::cbrt(out.misfit) - (Scalar(1) - c9)) / std::sqrt(c9);
+        if (z > settings.excess_scatter_sigma) excess = std::max(Scalar(0), ssr / dof - noise / n_pts);
+      }
+    }
+
+    out.plane = Plane<Scalar>(k, c, Vector3(a, b, delta), cov, excess);
     out.normal_matrix = A;
     return out;
   }

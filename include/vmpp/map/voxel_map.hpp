@@ -94,7 +94,8 @@ struct VoxelMapSettings {
   /// Share of max_voxels evicted at once when the bound is reached (amortises the compaction).
   double eviction_fraction = 0.1;
   /// Change detection (0: off). A point landing in a converged voxel is compared with the voxel's
-  /// father plane: beyond change_gate_sigma (point and plane uncertainty) it moves the voxel's score
+  /// father plane: beyond change_gate_sigma (point and plane uncertainty, the plane's excess scatter
+  /// included) it moves the voxel's score
   /// one step towards its side of the plane, within the gate one step back towards 0. When the score
   /// reaches ±change_hits — persistently contradicted, from one side — the voxel leaves its father
   /// and collects afresh, so it can converge to the surface that is there now. The father keeps its
@@ -512,7 +513,8 @@ class VoxelMap {
             const auto fit = pl->acc.fit(settings_.fit);
             const bool planar = fit && fit->planar;
             if (pl->has_plane != planar) return id("plane state is not the fit of its points");
-            if (planar && (pl->plane.params() != fit->plane.params() || pl->plane.covariance() != fit->plane.covariance()))
+            if (planar && (pl->plane.params() != fit->plane.params() || pl->plane.covariance() != fit->plane.covariance() ||
+                           pl->plane.excessScatterVariance() != fit->plane.excessScatterVariance()))
               return id("plane is not the fit of its points");
           } else if (pl->has_plane) {
             return id("a plane from fewer points than points_to_first_fit");
@@ -533,6 +535,8 @@ class VoxelMap {
       }
       if (pl && (!pl->plane.params().allFinite() || !pl->plane.covariance().allFinite()))
         return id("plane not finite");
+      if (pl && !(pl->plane.excessScatterVariance() >= Scalar(0) && std::isfinite(pl->plane.excessScatterVariance())))
+        return id("excess scatter not finite and >= 0");
       // The cached match record against the rule it caches, evaluated on the current tree and records.
       const MatchRecord rule = matchRule(v);
       if (vx.match_id != rule.id || vx.match != rule.payload) return id("stale cached match record");
@@ -544,8 +548,11 @@ class VoxelMap {
     return {};
   }
 
+  /// The version of the binary format save() writes and load() reads (no other is read).
+  static constexpr std::uint32_t fileVersion() noexcept { return kFileVersion; }
+
   /// Writes the whole map — settings, voxels, forest, planes, covariances, moments — in vmpp's
-  /// binary format (version kFileVersion): "VMPPMAP\0", u32 version, u32 sizeof(Scalar), u32
+  /// binary format (version fileVersion()): "VMPPMAP\0", u32 version, u32 sizeof(Scalar), u32
   /// byte-order mark, the payload, and a 64-bit FNV-1a checksum of everything after the magic. Throws
   /// std::runtime_error when the stream fails.
   void save(std::ostream& out) const {
@@ -563,6 +570,8 @@ class VoxelMap {
     w.put(st.fit.degenerate_eigenvalue_ratio);
     w.put(static_cast<std::uint8_t>(st.fit.compensate_noise_bias));
     w.put(st.fit.max_slope_variance);
+    w.put(static_cast<std::uint8_t>(st.fit.count_excess_scatter));
+    w.put(st.fit.excess_scatter_sigma);
     w.put(static_cast<std::uint8_t>(st.merging));
     w.put(static_cast<std::uint8_t>(st.fusion));
     w.put(static_cast<std::int32_t>(st.merge_neighbourhood));
@@ -600,10 +609,12 @@ class VoxelMap {
         putMatrix(w, pl.route->anchor());
         putMatrix(w, pl.route->params());
         putMatrix(w, pl.route->covariance());
+        w.put(pl.route->excessScatterVariance());
       }
       putMatrix(w, pl.plane.anchor());
       putMatrix(w, pl.plane.params());
       putMatrix(w, pl.plane.covariance());
+      w.put(pl.plane.excessScatterVariance());
       putAccumulator(w, pl.acc);
     }
     const std::uint64_t sum = detail::fnv1a64(w.bytes().data(), w.bytes().size());
@@ -651,6 +662,8 @@ class VoxelMap {
     st.fit.degenerate_eigenvalue_ratio = r.get<Scalar>();
     st.fit.compensate_noise_bias = r.get<std::uint8_t>() != 0;
     st.fit.max_slope_variance = r.get<Scalar>();
+    st.fit.count_excess_scatter = r.get<std::uint8_t>() != 0;
+    st.fit.excess_scatter_sigma = r.get<Scalar>();
     st.merging = r.get<std::uint8_t>() != 0;
     st.fusion = static_cast<FusionMode>(r.get<std::uint8_t>());
     st.merge_neighbourhood = r.get<std::int32_t>();
@@ -709,14 +722,18 @@ class VoxelMap {
           if (route_axis > 2) throw std::runtime_error(id("invalid main axis of the routing plane"));
           const Vector3 route_anchor = getMatrix<Vector3>(r), route_params = getMatrix<Vector3>(r);
           const Matrix3 route_cov = getMatrix<Matrix3>(r);
-          if (!(route_anchor.allFinite() && route_params.allFinite() && route_cov.allFinite()))
+          const Scalar route_excess = r.get<Scalar>();
+          if (!(route_anchor.allFinite() && route_params.allFinite() && route_cov.allFinite() &&
+                std::isfinite(route_excess) && route_excess >= Scalar(0)))
             throw std::runtime_error(id("invalid routing plane"));
-          pl->route =
-              std::make_unique<Plane<Scalar>>(static_cast<Axis>(route_axis), route_anchor, route_params, route_cov);
+          pl->route = std::make_unique<Plane<Scalar>>(static_cast<Axis>(route_axis), route_anchor, route_params,
+                                                      route_cov, route_excess);
         }
         const Vector3 anchor = getMatrix<Vector3>(r), params = getMatrix<Vector3>(r);
         const Matrix3 cov = getMatrix<Matrix3>(r);
-        pl->plane = Plane<Scalar>(static_cast<Axis>(axis), anchor, params, cov);
+        const Scalar excess = r.get<Scalar>();
+        if (!std::isfinite(excess) || excess < Scalar(0)) throw std::runtime_error(id("invalid excess scatter"));
+        pl->plane = Plane<Scalar>(static_cast<Axis>(axis), anchor, params, cov, excess);
         auto acc = getAccumulator(r);
         if (!acc) throw std::runtime_error(id("invalid moments"));
         pl->acc = *acc;
@@ -780,7 +797,8 @@ class VoxelMap {
   static_assert(sizeof(void*) != 8 || sizeof(Voxel) == 32, "a voxel record is half a cache line");
 
   static constexpr char kMagic[8] = {'V', 'M', 'P', 'P', 'M', 'A', 'P', '\0'};
-  static constexpr std::uint32_t kFileVersion = 4;  // 2: face_margin_sigma; 3: assign_by_projection; 4: face_margin_shares, point weights
+  // 2: face_margin_sigma; 3: assign_by_projection; 4: face_margin_shares, point weights; 5: excess scatter
+  static constexpr std::uint32_t kFileVersion = 5;
   static constexpr std::uint32_t kByteOrderMark = 0x01020304u;
 
   template <typename M>
@@ -1090,7 +1108,7 @@ class VoxelMap {
     const Plane<Scalar>& plane = voxels_[v].match->plane;
     Vector3 n;
     const Scalar h = plane.signedDistance(p, nullptr, &n);
-    const Scalar var = n.dot(cov * n) + plane.signedDistanceVariance(p);
+    const Scalar var = n.dot(cov * n) + plane.signedDistanceVariance(p) + plane.excessScatterVariance();
     if (!(var > Scalar(0)) || !std::isfinite(h)) return false;
     const Scalar gate = settings_.change_gate_sigma;
     if (h * h > gate * gate * var) {
@@ -1290,6 +1308,8 @@ class VoxelMap {
     const auto b_axis = p2.withMainAxis(p1.mainAxis());
     if (!b_axis) return std::nullopt;
     const Plane<Scalar> b = b_axis->reanchored(c);
+    // The points' excess scatter, pooled over both sets (neither fit's points are kept to refit).
+    const Scalar excess = (n1 * a.excessScatterVariance() + n2 * b.excessScatterVariance()) / (n1 + n2);
     if (settings_.fusion == FusionMode::kInformation) {
       const Eigen::FullPivLU<Matrix3> la(a.covariance()), lb(b.covariance());
       if (!la.isInvertible() || !lb.isInvertible()) return std::nullopt;
@@ -1298,14 +1318,14 @@ class VoxelMap {
       if (!ls.isInvertible()) return std::nullopt;
       const Matrix3 cov = ls.inverse();
       const Vector3 x = cov * (ia * a.params() + ib * b.params());
-      return Plane<Scalar>(a.mainAxis(), c, x, Scalar(0.5) * (cov + cov.transpose()));
+      return Plane<Scalar>(a.mainAxis(), c, x, Scalar(0.5) * (cov + cov.transpose()), excess);
     }
     // Eq. 10–11: trace weighting.
     const Scalar ta = a.covariance().trace(), tb = b.covariance().trace();
     if (!(ta + tb > Scalar(0))) return std::nullopt;
     const Scalar wa = tb / (ta + tb), wb = ta / (ta + tb);
     return Plane<Scalar>(a.mainAxis(), c, wa * a.params() + wb * b.params(),
-                         wa * wa * a.covariance() + wb * wb * b.covariance());
+                         wa * wa * a.covariance() + wb * wb * b.covariance(), excess);
   }
 
   Settings settings_;

@@ -70,7 +70,9 @@ struct PointToPlaneResidual {
   explicit PointToPlaneResidual(Unset) noexcept {}
 
   Scalar h;                      ///< signed distance of the world point from the plane, m
-  Scalar variance;               ///< σ_h² = J_plane Σ_plane J_planeᵀ + n̂ᵀ R Σ_pb Rᵀ n̂, m² (eq. 14)
+  /// σ_h² = J_plane Σ_plane J_planeᵀ + n̂ᵀ R Σ_pb Rᵀ n̂ (eq. 14) + σ_e², m², with σ_e² the plane's
+  /// excess scatter (Plane::excessScatterVariance; 0 for a plane within its noise)
+  Scalar variance;
   Vec3<Scalar> normal_world;     ///< n̂ of the matched plane
   Vec3<Scalar> p_world;
   Eigen::Matrix<Scalar, 1, 6> J_pose;         ///< ∂h/∂[δθ δt]
@@ -201,7 +203,7 @@ class PointToPlaneMatcher {
   }
 
   /// h, σ_h² and the Jacobians of a body point (body covariance cov_body) against a given plane
-  /// (eq. 12–14), no gate. With a = Rᵀn̂: ∂h/∂δθ = −n̂ᵀR[p_b]× = (p_b × a)ᵀ and n̂ᵀRΣ_bRᵀn̂ = aᵀΣ_b a.
+  /// (eq. 12–14, σ_h² with the plane's excess scatter), no gate. With a = Rᵀn̂: ∂h/∂δθ = −n̂ᵀR[p_b]× = (p_b × a)ᵀ and n̂ᵀRΣ_bRᵀn̂ = aᵀΣ_b a.
   static Residual evaluate(const Plane<Scalar>& plane, const Vector3& p_body, const Matrix3& R_world_body,
                            const Vector3& p_world, const Matrix3& cov_body) {
     Residual r;
@@ -211,7 +213,7 @@ class PointToPlaneMatcher {
     r.normal_world = n;
     r.J_point_world = n.transpose();
     const Vector3 a = R_world_body.transpose() * n;
-    r.variance += quadraticForm(cov_body, a(0), a(1), a(2));
+    r.variance += quadraticForm(cov_body, a(0), a(1), a(2)) + plane.excessScatterVariance();
     poseJacobian(p_body, a, n, r.J_pose);
     return r;
   }
@@ -260,7 +262,7 @@ class PointToPlaneMatcher {
     Scalar variance;
     const Scalar h = plane.signedDistanceAndVariance(q.p_world, variance, &J_plane);
     const Vector3 a = q.R.transpose() * plane.normal();
-    variance += quadraticForm(q.cov_body, a(0), a(1), a(2));
+    variance += quadraticForm(q.cov_body, a(0), a(1), a(2)) + plane.excessScatterVariance();
     // A plane whose covariance has lost its meaning cannot give a likelihood: skip it.
     if (!(variance > Scalar(0)) || !std::isfinite(variance)) return;
     Scalar gate_var = variance;
