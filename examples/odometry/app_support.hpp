@@ -1,5 +1,5 @@
 // vmpp examples — small helpers shared by the odometry apps: stage timing, percentiles, the call
-// of the plot script, and the thread options.
+// of the plot script, the thread options and the plane fit's excess-scatter options.
 #pragma once
 
 #include <algorithm>
@@ -9,6 +9,8 @@
 #include <vector>
 
 #include <CLI/CLI.hpp>
+
+#include <vmpp/core/plane_accumulator.hpp>
 
 #include "odometry/worker_pool.hpp"
 
@@ -24,6 +26,20 @@ inline void addThreadOptions(CLI::App& app, unsigned& threads, unsigned& poll_us
                  "with --threads > 1: microseconds a helper thread polls for the next pass before it sleeps (0: "
                  "sleep at once, less CPU time; the results are the same)")
       ->check(CLI::Range(0u, WorkerPool::kMaxSpinMicroseconds))
+      ->capture_default_str();
+}
+
+/// --excess-scatter and --excess-scatter-sigma into a map's fit settings
+/// (PlaneFitSettings::count_excess_scatter, excess_scatter_sigma).
+inline void addExcessScatterOptions(CLI::App& app, vmpp::PlaneFitSettings<double>& fit) {
+  app.add_option("--excess-scatter", fit.count_excess_scatter,
+                 "a plane whose points scatter about it beyond their noise (a voxel across an edge) adds that excess "
+                 "to the variance of every residual against it (1), or not (0, VoxelMap++'s model)")
+      ->capture_default_str();
+  app.add_option("--excess-scatter-sigma", fit.excess_scatter_sigma,
+                 "the excess is counted when the scatter is beyond the noise by this many standard deviations "
+                 "(one-sided; 2.33: 99 %)")
+      ->check(CLI::NonNegativeNumber)
       ->capture_default_str();
 }
 

@@ -68,6 +68,7 @@ int main(int argc, char** argv) {
       ->check(CLI::NonNegativeNumber)
       ->capture_default_str();
   app.add_option("--iterations", lio.max_iterations, "IESKF iterations per scan")->check(CLI::PositiveNumber);
+  vmpp_examples::addExcessScatterOptions(app, lio.map.fit);
   app.add_flag("--no-merging", no_merging, "keep every voxel's plane (no fathers)");
   app.add_option("--assign-by-projection", lio.map.assign_by_projection,
                  "key each point by its most likely point on the local plane, not by its own coordinates "
@@ -189,7 +190,9 @@ int main(int argc, char** argv) {
        << ", \"scene\": \"" << (kitti_dir.empty() ? scene : std::string("kitti")) << "\", \"lidar\": \""
        << (kitti_dir.empty() ? lidar : std::string("unknown"))
        << "\", \"change_detection\": " << lio.map.change_hits << ", \"downsample_merge_m\": " << lio.downsample_merge_m
-       << ", \"shared_plane_errors\": " << (lio.shared_plane_errors ? "true" : "false") << ", \"threads\": " << lio.threads << ", \"thread_poll_us\": " << lio.thread_poll_us
+       << ", \"shared_plane_errors\": " << (lio.shared_plane_errors ? "true" : "false")
+       << ", \"excess_scatter\": " << (lio.map.fit.count_excess_scatter ? "true" : "false")
+       << ", \"excess_scatter_sigma\": " << lio.map.fit.excess_scatter_sigma << ", \"threads\": " << lio.threads << ", \"thread_poll_us\": " << lio.thread_poll_us
        << ", \"merging\": " << (no_merging ? "false" : "true") << ", \"assign_by_projection\": " << (lio.map.assign_by_projection ? "true" : "false") << ", \"fusion\": \"" << fusion << "\"}";
     if (!summary_path.empty()) {
       std::ofstream sf(summary_path);

@@ -141,6 +141,7 @@ int main(int argc, char** argv) {
   app.add_option("--max-slope-variance", map_settings.fit.max_slope_variance,
                  "a plane fit whose slope variance exceeds this is rejected")
       ->check(CLI::PositiveNumber);
+  vmpp_examples::addExcessScatterOptions(app, map_settings.fit);
   app.add_flag("--no-merging", no_merging, "keep every voxel's plane (no fathers)");
   app.add_option("--assign-by-projection", map_settings.assign_by_projection,
                  "key each point by its most likely point on the local plane, not by its own coordinates "
@@ -498,6 +499,8 @@ int main(int argc, char** argv) {
        << ", \"prior_acceleration_mps2\": " << lo.prior_acceleration_mps2
        << ", \"prior_angular_acceleration_radps2\": " << lo.prior_angular_acceleration_radps2
        << ", \"shared_plane_errors\": " << (lo.align.shared_plane_errors ? "true" : "false")
+       << ", \"excess_scatter\": " << (map_settings.fit.count_excess_scatter ? "true" : "false")
+       << ", \"excess_scatter_sigma\": " << map_settings.fit.excess_scatter_sigma
        << ", \"sweep_angular_acceleration_radps2\": " << lo.sweep_angular_acceleration_radps2
        << ", \"sweep_acceleration_mps2\": " << lo.sweep_acceleration_mps2
        << ", \"trace_admission\": " << (lo.trace_admission ? "true" : "false") << ", \"waiting_points\": " << odom.waitingPoints()

@@ -230,6 +230,82 @@ TEST_CASE("alignToMap: the pose covariance with shared plane errors is within 10
   checkTally(tally);
 }
 
+namespace shared_plane_test {
+
+/// A point of the closed 5.5 × 5.5 × 2.5 m box [0.25, 5.75]² × [0.25, 2.75], at least 5 cm from
+/// every edge, face k % 6. The faces lie half way through the 0.5 m voxels, so the voxels along
+/// every edge hold the two faces that meet there.
+Eigen::Vector3d boxPoint(int k, std::mt19937_64& rng) {
+  const double a = vmpp_test::uniform(rng, 0.3, 5.7), b = vmpp_test::uniform(rng, 0.3, 5.7);
+  const double h = vmpp_test::uniform(rng, 0.3, 2.7);
+  switch (k % 6) {
+    case 0: return {a, b, 0.25};
+    case 1: return {a, b, 2.75};
+    case 2: return {0.25, a, h};
+    case 3: return {5.75, a, h};
+    case 4: return {a, 0.25, h};
+    default: return {a, 5.75, h};
+  }
+}
+
+/// `count` points of the box seen from T_world_sensor, in the sensor frame, each with noise drawn
+/// from the noise model at that point.
+std::vector<Eigen::Vector3d> boxScan(const Eigen::Isometry3d& T_world_sensor, const vmpp::PointNoiseModeld& noise,
+                                     int count, std::mt19937_64& rng) {
+  std::vector<Eigen::Vector3d> p;
+  for (int k = 0; k < count; ++k) {
+    const Eigen::Vector3d q = T_world_sensor.inverse() * boxPoint(k, rng);
+    p.push_back(q + vmpp_test::sampleGaussian<3>(rng, noise.sensorCovariance(q)));
+  }
+  return p;
+}
+
+}  // namespace shared_plane_test
+
+TEST_CASE("alignToMap in a room whose faces meet: with the planes' excess scatter the pose NEES is in the band",
+          "[shared_plane_covariance][montecarlo][excess]") {
+  // The voxels along the edges fit one plane through both faces (PlaneFitSettings::
+  // count_excess_scatter); a scan point there departs from it by more than the plane's and the
+  // point's noise. Counted as the plane's excess scatter, the pose covariance is consistent
+  // (measured: mean NEES 6.21 over these 300 trials); without it, too small (7.37). The map of 6000
+  // points is seen from one place and the scan of 2400 from another 0.5 m and 11° away, both with
+  // the noise model's own noise.
+  constexpr int kTrials = 300;
+  auto rng = vmpp_test::makeRng(7110);
+  const vmpp::PointNoiseModeld noise;
+  const Eigen::Isometry3d T_map(Eigen::Translation3d(2.9, 3.1, 1.4));
+  const Eigen::Isometry3d T_scan = Eigen::Translation3d(3.3, 2.8, 1.6) * Eigen::AngleAxisd(0.2, Eigen::Vector3d::UnitZ());
+  vmpp::VoxelMapSettings<double> counted, plain;
+  plain.fit.count_excess_scatter = false;
+  Eigen::Matrix<double, 6, 6> cov_start = Eigen::Matrix<double, 6, 6>::Zero();
+  cov_start.diagonal() << 1e-6, 1e-6, 1e-6, 1e-4, 1e-4, 1e-4;  // start 1 mrad, 1 cm from the truth
+  vmpp_examples::AlignWorkspace workspace;
+  double nees_counted = 0.0, nees_plain = 0.0;
+  int converged = 0;
+  for (int t = 0; t < kTrials; ++t) {
+    const std::vector<Eigen::Vector3d> map_points = boxScan(T_map, noise, 6000, rng);
+    vmpp::VoxelMapd map_counted(counted), map_plain(plain);
+    map_counted.insert(map_points, T_map, noise, Eigen::Matrix<double, 6, 6>::Zero());
+    map_plain.insert(map_points, T_map, noise, Eigen::Matrix<double, 6, 6>::Zero());
+    const std::vector<Eigen::Vector3d> scan = boxScan(T_scan, noise, 2400, rng);
+    const Eigen::Isometry3d start = perturbed(T_scan, cov_start, rng);
+    const vmpp::PointToPlaneMatcher<double> matcher_counted(map_counted), matcher_plain(map_plain);
+    const auto a = vmpp_examples::alignToMap(matcher_counted, scan, noise, start, {}, workspace);
+    const auto b = vmpp_examples::alignToMap(matcher_plain, scan, noise, start, {}, workspace);
+    nees_counted += nees(poseError(T_scan, a.T_world_body), a.covariance);
+    nees_plain += nees(poseError(T_scan, b.T_world_body), b.covariance);
+    converged += a.converged ? 1 : 0;
+  }
+  nees_counted /= kTrials;
+  nees_plain /= kTrials;
+  const auto band = vmpp_test::chi2MeanBand95(6, kTrials);
+  INFO("mean NEES with excess scatter " << nees_counted << ", without " << nees_plain << " (95 % band " << band.lo
+                                        << " .. " << band.hi << "); " << converged << " of " << kTrials << " converged");
+  CHECK(converged >= kTrials - 3);
+  CHECK(band.contains(nees_counted));
+  CHECK(nees_plain > band.hi);
+}
+
 TEST_CASE("alignSweepToMap: the end pose's covariance with shared plane errors is within 10 % of Monte Carlo",
           "[shared_plane_covariance][montecarlo][sweep_aligner]") {
   // A standing sweep (no motion in it), its start tied by the continuity prior to a previous pose
