@@ -136,7 +136,8 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
       }
       case 6: {  // load arbitrary bytes behind a valid header and checksum
         std::string bytes("VMPPMAP\0", 8);
-        const std::uint32_t head[3] = {1u, 8u, 0x01020304u};
+        // The current version: any other is refused before the payload is parsed.
+        const std::uint32_t head[3] = {vmpp::VoxelMapd::fileVersion(), 8u, 0x01020304u};
         bytes.append(reinterpret_cast<const char*>(head), sizeof head);
         bytes.append(reinterpret_cast<const char*>(in.p), in.n);
         const std::uint64_t sum = vmpp::detail::fnv1a64(bytes.data() + 8, bytes.size() - 8);
