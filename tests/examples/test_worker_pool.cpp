@@ -151,7 +151,8 @@ TEST_CASE("alignToMap: bitwise the same result on 1, 2 and 3 threads, and the po
   // The alignment does real work: from 5.4 cm and 1.1° off it converges to within a quarter of
   // that. (Not closer: the room's noise, 2 cm along each surface's normal, is not the noise model's,
   // whose bearing term is smaller at grazing incidence, so the result ends 4–9 mm off, beyond its
-  // covariance; with the model's own noise a room like it gives a pose NEES of 7.9 for 6.)
+  // covariance. With the model's own noise a room like it gave a pose NEES of 7.9 for 6 until the
+  // planes' excess scatter was counted; test_shared_plane_covariance.cpp now checks such a room.)
   REQUIRE(one.converged);
   CHECK((one.T_world_body.translation() - T_true.translation()).norm() <
         0.25 * (T_start.translation() - T_true.translation()).norm());
