@@ -321,10 +321,11 @@ class PlaneAccumulator {
     if (!(det_plain > ratio * scatter_(iu, iu) * scatter_(iv, iv))) return std::nullopt;
     // Scatter used by the regression: plain, or minus the expected noise scatter (1 − 1/N)·Σᵢ Σ_pᵢ;
     // with weights Σᵢ wᵢΣ_pᵢ − (1/W)·Σᵢ wᵢ²Σ_pᵢ (W = Σwᵢ) = (1 − 1/W)·Σᵢ wᵢΣ_pᵢ + (1/W)·Σᵢ wᵢ(1 − wᵢ)Σ_pᵢ.
+    // Σᵢ wᵢΣ_pᵢ, read once for the compensation and the excess-scatter test below.
+    const Matrix3 noise_sum = sumOfPointCovariances();
     Matrix3 S = scatter_;
     if (settings.compensate_noise_bias) {
-      const Matrix3 Sc =
-          scatter_ - ((Scalar(1) - Scalar(1) / n_pts) * sumOfPointCovariances() + symmetric(shed_cov_) / n_pts);
+      const Matrix3 Sc = scatter_ - ((Scalar(1) - Scalar(1) / n_pts) * noise_sum + symmetric(shed_cov_) / n_pts);
       const Scalar det_c = Sc(iu, iu) * Sc(iv, iv) - Sc(iu, iv) * Sc(iu, iv);
       if (Sc(iu, iu) > Scalar(0) && Sc(iv, iv) > Scalar(0) && det_c >= Scalar(0.25) * det_plain) {
         S = Sc;
@@ -399,7 +400,7 @@ class PlaneAccumulator {
     Scalar excess = Scalar(0);
     const Scalar dof = n_pts - Scalar(3);
     const Scalar ssr = n_hat.dot(scatter_ * n_hat);  // Σᵢ wᵢ·(distance from the plane)², the plane through m
-    const Scalar noise = n_hat.dot(sumOfPointCovariances() * n_hat);
+    const Scalar noise = n_hat.dot(noise_sum * n_hat);
     if (dof > Scalar(0) && noise > Scalar(0) && std::isfinite(ssr)) {
       out.misfit = ssr * n_pts / (noise * dof);
       if (settings.count_excess_scatter) {
