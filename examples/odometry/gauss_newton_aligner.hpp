@@ -136,6 +136,20 @@ inline Eigen::Matrix<double, 6, 1> informationOverPrior(const Eigen::Matrix<doub
   return es.info() == Eigen::Success ? Eigen::Matrix<double, 6, 1>(es.eigenvalues()) : none;
 }
 
+/// Re-matching can alternate between two associations of equal merit (a point at the gate of a
+/// plane, or on the border of two voxels' planes): the step then flips sign from one iteration to
+/// the next and never falls below the thresholds. True when the step `delta` is small (its
+/// rotation and translation parts below 10× the convergence thresholds) and undoes `last_delta`
+/// (their sum below a tenth of it): both aligners then end the iterations halfway between the two.
+template <int N>
+bool smallStepUndoesLast(const Eigen::Matrix<double, N, 1>& delta, const Eigen::Matrix<double, N, 1>& last_delta,
+                         bool first_iteration, const Eigen::Vector3d& rotation, const Eigen::Vector3d& translation,
+                         const AlignSettings& s) {
+  const bool small =
+      rotation.norm() < 10 * s.converged_rotation_rad && translation.norm() < 10 * s.converged_translation_m;
+  return small && !first_iteration && (delta + last_delta).norm() < 0.1 * delta.norm();
+}
+
 /// The weight of one residual in every solve of both aligners: wᵢ = ψ(zᵢ)/σᵢ² with the Huber weight
 /// ψ(z) = min(1, k/z) on z = |h|/√(σ² + J Σ_pose Jᵀ): h normalised by its predicted spread with the
 /// pose uncertainty included (the same variance the gate uses), so that while the pose is uncertain
@@ -249,18 +263,13 @@ AlignResult alignToMap(const vmpp::PointToPlaneMatcher<double>& matcher, const C
     const Eigen::LDLT<Eigen::Matrix<double, 6, 6>> ldlt(H);
     Eigen::Matrix<double, 6, 1> delta = -ldlt.solve(g);
     if (!delta.allFinite()) return res;
-    // Re-matching can alternate between two associations of equal merit (a point at the gate of a
-    // plane, or on the border of two voxels' planes): the step then flips sign from one iteration
-    // to the next and never falls below the thresholds. As in alignSweepToMap, a small step that
-    // undoes the last one ends the iterations halfway between the two. Measured: a floor and two
-    // walls of noise-free points on voxel faces, aligned to their own map, 2-cycle of 1.4·10⁻⁴ m.
-    const bool small =
-        delta.head<3>().norm() < 10 * s.converged_rotation_rad && delta.tail<3>().norm() < 10 * s.converged_translation_m;
-    const bool flipped = it > 0 && (delta + last_delta).norm() < 0.1 * delta.norm();
-    if (small && flipped) delta *= 0.5;
+    // A 2-cycle of re-matching ends halfway (smallStepUndoesLast). Measured: a floor and two walls
+    // of noise-free points on voxel faces, aligned to their own map, 2-cycle of 1.4·10⁻⁴ m.
+    const bool cycle = smallStepUndoesLast<6>(delta, last_delta, it == 0, delta.head<3>(), delta.tail<3>(), s);
+    if (cycle) delta *= 0.5;
     last_delta = delta;
-    const bool converged = (small && flipped) || (delta.head<3>().norm() < s.converged_rotation_rad &&
-                                                  delta.tail<3>().norm() < s.converged_translation_m);
+    const bool converged = cycle || (delta.head<3>().norm() < s.converged_rotation_rad &&
+                                     delta.tail<3>().norm() < s.converged_translation_m);
     Eigen::Matrix3d R = res.T_world_body.linear() * vmpp::so3Exp<double>(delta.head<3>());
     const Eigen::JacobiSVD<Eigen::Matrix3d> svd(R, Eigen::ComputeFullU | Eigen::ComputeFullV);
     R = svd.matrixU() * svd.matrixV().transpose();  // keep R orthonormal

@@ -106,14 +106,11 @@ SweepAlignResult alignSweepToMap(const vmpp::PointToPlaneMatcher<double>& matche
     const Eigen::LDLT<Mat12> ldlt(H);
     Vec12 delta = -ldlt.solve(g);
     if (!delta.allFinite()) return res;
-    // Re-matching can alternate between two associations of equal merit (a point on the border of
-    // two voxels' planes): the step then flips sign from one iteration to the next and never falls
-    // below the thresholds. Measured on the simulated corridor: a 2-cycle of 2·10⁻⁵ rad steps.
-    // A small step that undoes the last one ends the iterations halfway between the two.
-    const bool small = delta.segment<3>(6).norm() < 10 * a.converged_rotation_rad &&
-                       delta.segment<3>(9).norm() < 10 * a.converged_translation_m;
-    const bool flipped = it > 0 && (delta + last_delta).norm() < 0.1 * delta.norm();
-    if (small && flipped) delta *= 0.5;
+    // A 2-cycle of re-matching ends halfway (smallStepUndoesLast, on the end pose's step).
+    // Measured on the simulated corridor: a 2-cycle of 2·10⁻⁵ rad steps.
+    const bool cycle =
+        smallStepUndoesLast<12>(delta, last_delta, it == 0, delta.segment<3>(6), delta.segment<3>(9), a);
+    if (cycle) delta *= 0.5;
     last_delta = delta;
     const SweepMotion m_used = m;  // the motion H, the residuals and rotations[] were computed at
     m = m.updated(delta);
@@ -124,7 +121,7 @@ SweepAlignResult alignSweepToMap(const vmpp::PointToPlaneMatcher<double>& matche
                        delta.segment<3>(9).norm() < a.converged_translation_m &&
                        delta.segment<3>(0).norm() < a.converged_rotation_rad &&
                        delta.segment<3>(3).norm() < a.converged_translation_m;
-    const bool last = below || (small && flipped) || it + 1 == a.max_iterations;
+    const bool last = below || cycle || it + 1 == a.max_iterations;
     // The returned covariance, at the last iteration: with the errors the residuals of one plane
     // share (shared_plane_covariance.hpp); the gate of the iterations keeps H⁻¹.
     res.end.covariance = cov.bottomRightCorner<6, 6>();
@@ -167,7 +164,7 @@ SweepAlignResult alignSweepToMap(const vmpp::PointToPlaneMatcher<double>& matche
     res.end.relative_min_information = es.eigenvalues()(0) / es.eigenvalues()(5);
     prior *= 0.25;  // σ halves
     cov_gate = prior + res.end.covariance;
-    if (below || (small && flipped)) {
+    if (below || cycle) {
       res.end.converged = true;
       break;
     }
