@@ -4,11 +4,13 @@
 // invariants checked after each case.
 #include <catch2/catch.hpp>
 
+#include <cstring>
 #include <limits>
 #include <sstream>
 #include <string>
 #include <vector>
 
+#include <vmpp/map/binary_io.hpp>
 #include <vmpp/map/voxel_map.hpp>
 #include <vmpp/residual/point_to_plane.hpp>
 
@@ -192,6 +194,55 @@ TEST_CASE("damaged map files give a clear error and no map", "[voxel_map][io][ba
   fails(version, "unsupported file version 7");
   vmpp::VoxelMapf fmap;
   fails(saved(fmap), "32-bit map, not 64-bit");
+}
+
+TEST_CASE("a loaded bounded map reserves its bound at its first insert, not at load", "[voxel_map][io][eviction]") {
+  // A bounded map reserves its tables for max_voxels; loading a file must not, or a file that
+  // declares a huge bound (valid settings, valid checksum) would allocate gigabytes before any use.
+  auto rng = vmpp_test::makeRng(112);
+  vmpp::VoxelMapSettings<double> st;
+  st.max_voxels = 0x12345;  // a value easy to find in the file
+  vmpp::VoxelMapd map(st);
+  insertCloud(map, roomScene<double>(rng, {0, 0, 0}, 3000));
+  const std::size_t table_bytes = vmpp::VoxelHashTable::bytesToReserve(st.max_voxels);
+  REQUIRE(map.stats().bytes_held > table_bytes);  // the fresh map holds its reservation
+  const std::string bytes = saved(map);
+  const auto at_save = map.stats();
+
+  std::istringstream in(bytes, std::ios::binary);
+  auto loaded = vmpp::VoxelMapd::load(in);
+  CHECK(loaded.settings().max_voxels == st.max_voxels);
+  CHECK(loaded.memoryBoundBytes() == map.memoryBoundBytes());
+  INFO("file " << bytes.size() << " B, loaded map " << loaded.stats().bytes_held << " B, saved map "
+               << map.stats().bytes_held << " B");
+  CHECK(loaded.stats().bytes_held < table_bytes);
+  // The first insert reserves the bound: from then on the two maps hold the same bytes.
+  const Cloud<double> more = roomScene<double>(rng, {0, 0, 0}, 200);
+  insertCloud(map, more);
+  insertCloud(loaded, more);
+  CHECK(loaded.stats().bytes_held == map.stats().bytes_held);
+  CHECK(loaded.stats().bytes_held <= loaded.memoryBoundBytes());
+  CHECK(saved(loaded) == saved(map));
+  CHECK(loaded.checkInvariants().empty());
+
+  // The same file declaring the largest bound the settings allow, its checksum made valid again.
+  const std::uint64_t ours = st.max_voxels, huge = std::uint64_t{1} << 31;
+  const std::string pattern(reinterpret_cast<const char*>(&ours), 8);
+  const std::size_t at = bytes.find(pattern);
+  REQUIRE(at != std::string::npos);
+  REQUIRE(bytes.find(pattern, at + 1) == std::string::npos);
+  std::string patched = bytes;
+  std::memcpy(&patched[at], &huge, 8);
+  const std::uint64_t sum = vmpp::detail::fnv1a64(patched.data() + 8, patched.size() - 16);
+  std::memcpy(&patched[patched.size() - 8], &sum, 8);
+  std::istringstream in_huge(patched, std::ios::binary);
+  const auto declared = vmpp::VoxelMapd::load(in_huge);
+  CHECK(declared.settings().max_voxels == huge);
+  CHECK(declared.stats().bytes_held < table_bytes);
+  CHECK(declared.memoryBoundBytes() > huge * 100);  // what inserting into it would hold
+  CHECK(declared.stats().converged == at_save.converged);
+  CHECK(declared.stats().fathers == at_save.fathers);
+  CHECK(declared.checkInvariants().empty());
 }
 
 TEST_CASE("evicting a father's root voxel keeps the father plane for its remaining kids", "[voxel_map][eviction]") {

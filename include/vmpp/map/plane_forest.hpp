@@ -100,6 +100,9 @@ class PlaneForest {
   /// Bytes held by the forest's containers (capacity, not just size).
   std::size_t bytesHeld() const noexcept { return nodes_.capacity() * sizeof(Node); }
 
+  /// The bytes reserve(n) holds: what bytesHeld() reports after it, for a forest not larger before.
+  static std::size_t bytesToReserve(std::size_t n) noexcept { return n * sizeof(Node); }
+
   void clear() { nodes_.clear(); }
   void reserve(std::size_t n) { nodes_.reserve(n); }
 

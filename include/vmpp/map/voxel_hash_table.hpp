@@ -92,8 +92,7 @@ class VoxelHashTable {
 
   /// Makes room for n entries without growing (capacity: the power of two ≥ 2n).
   void reserve(std::size_t n) {
-    std::size_t cap = 16;
-    while (cap < 2 * n) cap *= 2;
+    const std::size_t cap = slotsFor(n);
     if (cap <= slots_.size()) return;
     std::vector<Slot> old;
     old.swap(slots_);
@@ -103,6 +102,9 @@ class VoxelHashTable {
     for (const Slot& s : old)
       if (s.value != kEmpty) insert(s.key, s.value);
   }
+
+  /// The bytes reserve(n) holds: what bytesHeld() reports after it, for a table not larger before.
+  static std::size_t bytesToReserve(std::size_t n) noexcept { return slotsFor(n) * sizeof(Slot); }
 
   /// Removes every entry, keeping the capacity.
   void reset() noexcept {
@@ -118,6 +120,11 @@ class VoxelHashTable {
   }
 
  private:
+  static std::size_t slotsFor(std::size_t n) noexcept {
+    std::size_t cap = 16;
+    while (cap < 2 * n) cap *= 2;
+    return cap;
+  }
   struct Slot {
     VoxelKey key;
     std::uint32_t value = kEmpty;

@@ -87,9 +87,11 @@ struct VoxelMapSettings {
   /// 2 cm, below the 5 cm steps a map must keep apart.
   Scalar max_offset_m = Scalar(0.02);
   /// Memory bound: at most this many voxels (0: unbounded). The map reserves its tables for this many
-  /// at construction, so they never grow, and before creating a voxel beyond the bound it evicts the
-  /// least recently hit eviction_fraction of its voxels (VoxelMap::evictLeastRecentlyHit). The bytes
-  /// it can hold are then at most VoxelMap::memoryBoundBytes().
+  /// at construction (a loaded map at its first insert, so that loading a file allocates in
+  /// proportion to the file), so they never grow, and before creating a voxel beyond the bound it
+  /// evicts the least recently hit eviction_fraction of its voxels (VoxelMap::evictLeastRecentlyHit).
+  /// The bytes it can hold are then at most VoxelMap::memoryBoundBytes(). A program that loads maps
+  /// it did not write should check the loaded settings().max_voxels before inserting.
   std::size_t max_voxels = 0;
   /// Share of max_voxels evicted at once when the bound is reached (amortises the compaction).
   double eviction_fraction = 0.1;
@@ -267,17 +269,8 @@ class VoxelMap {
   using Settings = VoxelMapSettings<Scalar>;
 
   /// Throws std::invalid_argument naming the first invalid field.
-  explicit VoxelMap(const Settings& settings = Settings()) : settings_(settings) {
-    settings_.validate();
-    coplanarity_chi2_ = static_cast<Scalar>(chiSquareQuantile(settings_.coplanarity_confidence, 3));
-    if (settings_.max_voxels > 0) {
-      voxels_.reserve(settings_.max_voxels);
-      payloads_.reserve(settings_.max_voxels);
-      forest_.reserve(settings_.max_voxels);
-      table_.reserve(settings_.max_voxels);
-      newly_converged_.reserve(settings_.max_voxels);
-      stale_.reserve(settings_.max_voxels);
-    }
+  explicit VoxelMap(const Settings& settings = Settings()) : VoxelMap(settings, DeferReservation{}) {
+    reserveBound();
   }
   VoxelMap(VoxelMap&&) noexcept = default;
   VoxelMap& operator=(VoxelMap&&) noexcept = default;
@@ -301,6 +294,7 @@ class VoxelMap {
     if (n != cov_world.size())
       throw std::invalid_argument("vmpp::VoxelMap::insert: " + std::to_string(n) + " points but " +
                                   std::to_string(cov_world.size()) + " covariances");
+    reserveBound();
     InsertResult res;
     newly_converged_.clear();
     ++stamp_;
@@ -320,6 +314,7 @@ class VoxelMap {
     const std::size_t n = Traits::size(points_body);
     const Matrix3 R = T_world_body.linear();
     const Vector3 t = T_world_body.translation();
+    reserveBound();
     InsertResult res;
     newly_converged_.clear();
     ++stamp_;
@@ -421,15 +416,15 @@ class VoxelMap {
 
   const PlaneForest& forest() const noexcept { return forest_; }
 
-  /// With VoxelMapSettings::max_voxels set: the most bytes stats().bytes_held can report (tables
-  /// reserved at construction plus one plane record per voxel); 0 when the map is unbounded.
+  /// With VoxelMapSettings::max_voxels set: the most bytes stats().bytes_held can report (the tables
+  /// reserved for the bound plus one plane record per voxel); 0 when the map is unbounded.
   std::size_t memoryBoundBytes() const noexcept {
     const std::size_t n = settings_.max_voxels;
     if (n == 0) return 0;
     const std::size_t per_voxel =
         sizeof(Voxel) + sizeof(std::unique_ptr<Payload>) + sizeof(Payload) + 2 * sizeof(std::uint32_t) +
         (settings_.assign_by_projection ? sizeof(Plane<Scalar>) : 0);
-    return table_.bytesHeld() + n * per_voxel + forest_.bytesHeld();
+    return VoxelHashTable::bytesToReserve(n) + n * per_voxel + PlaneForest::bytesToReserve(n);
   }
 
   /// Evicts every voxel whose centre is farther than radius_m from centre_world (e.g. the sensor).
@@ -627,7 +622,9 @@ class VoxelMap {
   /// Reads a map written by save(). Throws std::runtime_error naming the problem — not a vmpp map,
   /// unsupported version, other scalar type or byte order, truncated, checksum mismatch, invalid
   /// settings or content — and never returns a partially loaded map. A loaded map answers queries
-  /// exactly as the saved one did; matching against it without inserting is localisation.
+  /// exactly as the saved one did; matching against it without inserting is localisation. Its
+  /// memory is in proportion to the file: a bounded map reserves the tables for its max_voxels at
+  /// its first insert (VoxelMapSettings::max_voxels).
   static VoxelMap load(std::istream& in) {
     const std::string bytes((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
     const std::string what = "vmpp::VoxelMap::load";
@@ -678,9 +675,11 @@ class VoxelMap {
     st.face_margin_sigma = r.get<Scalar>();
     st.assign_by_projection = r.get<std::uint8_t>() != 0;
     st.face_margin_shares = r.get<std::uint8_t>() != 0;
+    // The bound's tables are reserved by the first insert, not here: what load allocates is in
+    // proportion to the file, whatever max_voxels the file declares.
     VoxelMap map = [&] {
       try {
-        return VoxelMap(st);
+        return VoxelMap(st, DeferReservation{});
       } catch (const std::invalid_argument& e) {
         throw std::runtime_error(what + ": invalid settings in the file: " + e.what());
       }
@@ -693,6 +692,8 @@ class VoxelMap {
     std::vector<std::uint32_t> roots(static_cast<std::size_t>(n));
     map.voxels_.reserve(static_cast<std::size_t>(n));
     map.payloads_.reserve(static_cast<std::size_t>(n));
+    map.forest_.reserve(static_cast<std::size_t>(n));
+    map.table_.reserve(static_cast<std::size_t>(n));
     for (std::size_t v = 0; v < n; ++v) {
       Voxel vx;
       std::unique_ptr<Payload> payload;
@@ -759,6 +760,7 @@ class VoxelMap {
   }
 
   void clear() {
+    bound_reserved_ = false;  // the table gives back its slots; the next insert reserves them again
     table_.clear();
     voxels_.clear();
     payloads_.clear();
@@ -769,6 +771,26 @@ class VoxelMap {
 
  private:
   enum class State : std::uint8_t { kCollecting, kConverged, kNonPlanar };
+
+  struct DeferReservation {};
+  /// Validates the settings and leaves the tables empty (load: reserveBound() waits for an insert).
+  VoxelMap(const Settings& settings, DeferReservation) : settings_(settings) {
+    settings_.validate();
+    coplanarity_chi2_ = static_cast<Scalar>(chiSquareQuantile(settings_.coplanarity_confidence, 3));
+  }
+
+  /// With max_voxels set, reserves every table for the bound once, so that none grows after.
+  void reserveBound() {
+    if (settings_.max_voxels == 0 || bound_reserved_) return;
+    const std::size_t n = settings_.max_voxels;
+    voxels_.reserve(n);
+    payloads_.reserve(n);
+    forest_.reserve(n);
+    table_.reserve(n);
+    newly_converged_.reserve(n);
+    stale_.reserve(n);
+    bound_reserved_ = true;
+  }
 
   struct Payload {
     Plane<Scalar> plane;  // first: queries read only the plane, and only its first cache lines
@@ -1337,6 +1359,7 @@ class VoxelMap {
   std::vector<std::uint32_t> newly_converged_;
   std::vector<std::uint32_t> stale_;  ///< voxels whose fit addedPoint deferred in this insert
   std::uint32_t stamp_ = 0;  // insert calls so far
+  bool bound_reserved_ = false;  // reserveBound() has run (since construction or clear())
 };
 
 template <typename Scalar>
