@@ -2,8 +2,9 @@
 // followed by its arguments, taken from the input as raw floats (so NaN, Inf, 1e38 and denormals
 // all occur). Operations: insert a batch of world points with covariances, insert body points with a
 // pose, match, evict by radius, evict least recently hit, save→load round trip (must reproduce the
-// bytes), and load from the remaining input (with a valid checksum appended, so that the parser
-// behind it is exercised). After every operation the map's invariants must hold; any violation or
+// bytes), and load: either of the remaining input (with a valid checksum appended, so that the
+// parser behind it is exercised) or of the map's own file with up to 16 bytes changed and the
+// checksum made valid again (so that every field of a well-formed file meets a wrong value). After every operation the map's invariants must hold; any violation or
 // round-trip difference aborts, which libFuzzer reports as a crash. The seed change_reopen re-opens
 // a converged voxel (change detection) between merges.
 #include <cstdint>
@@ -134,7 +135,31 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
         if (a.str() != b.str()) fail("save/load round trip changed the bytes");
         break;
       }
-      case 6: {  // load arbitrary bytes behind a valid header and checksum
+      case 6: {
+        const std::uint8_t how = in.byte();
+        if (how & 1) {  // load this map's file with bytes changed, behind a checksum made valid again
+          std::ostringstream os(std::ios::binary);
+          map.save(os);
+          std::string bytes = os.str();
+          const std::size_t body = bytes.size() - 16;  // between the magic and the checksum
+          for (int k = 0, edits = 1 + (how >> 1) % 16; k < edits && !in.empty(); ++k) {
+            std::uint32_t at = 0;
+            for (int b = 0; b < 4; ++b) at = (at << 8) | in.byte();
+            const std::uint8_t value = in.byte();
+            char& c = bytes[8 + at % body];
+            c = (how & 2) ? static_cast<char>(value) : static_cast<char>(c ^ value);
+          }
+          const std::uint64_t sum = vmpp::detail::fnv1a64(bytes.data() + 8, body);
+          std::memcpy(&bytes[bytes.size() - 8], &sum, 8);
+          std::istringstream is(bytes, std::ios::binary);
+          try {
+            const auto loaded = vmpp::VoxelMapd::load(is);
+            check(loaded, "load of a changed file");
+          } catch (const std::runtime_error&) {
+          }
+          break;
+        }
+        // load arbitrary bytes behind a valid header and checksum
         std::string bytes("VMPPMAP\0", 8);
         // The current version: any other is refused before the payload is parsed.
         const std::uint32_t head[3] = {vmpp::VoxelMapd::fileVersion(), 8u, 0x01020304u};
