@@ -354,7 +354,7 @@ add_test(NAME copy_headers_compile
 
 # Sanitizers and fuzzing, run from the normal build so that the README's test command (and .ci/run)
 # covers them: an ASan+UBSan build of the unit tests, a ThreadSanitizer run of the odometries' worker
-# pool, and libFuzzer over map operations for 60 s.
+# pool, and libFuzzer over map operations for 60 s and over the dataset readers for 30 s.
 if(NOT VMPP_SANITIZE)
   find_program(VMPP_CLANGXX NAMES clang++-14 clang++)
   set(_clang "")
@@ -378,11 +378,20 @@ if(NOT VMPP_SANITIZE)
   if(VMPP_CLANGXX)
     add_test(NAME fuzz_voxel_map_60s
              COMMAND ${CMAKE_COMMAND} -DSRC=${PROJECT_SOURCE_DIR} -DBIN=${CMAKE_BINARY_DIR}/fuzz -DCLANG=${VMPP_CLANGXX}
-                     -DCORPUS=${CMAKE_CURRENT_SOURCE_DIR}/fuzz/corpus -DSECONDS=60
+                     -DTARGET=vmpp_fuzz_voxel_map -DCORPUS=${CMAKE_CURRENT_SOURCE_DIR}/fuzz/corpus -DSECONDS=60
                      -P ${CMAKE_CURRENT_SOURCE_DIR}/cmake/fuzz_check.cmake)
     set_tests_properties(fuzz_voxel_map_60s PROPERTIES TIMEOUT 900 COST 9000)
+    # The dataset readers (PCD, PLY, LZF), in a build folder of their own so both can run at once.
+    add_test(NAME fuzz_readers_30s
+             COMMAND ${CMAKE_COMMAND} -DSRC=${PROJECT_SOURCE_DIR} -DBIN=${CMAKE_BINARY_DIR}/fuzz_readers
+                     -DCLANG=${VMPP_CLANGXX} -DTARGET=vmpp_fuzz_readers
+                     -DCORPUS=${CMAKE_CURRENT_SOURCE_DIR}/fuzz/corpus_readers -DSECONDS=30
+                     -P ${CMAKE_CURRENT_SOURCE_DIR}/cmake/fuzz_check.cmake)
+    set_tests_properties(fuzz_readers_30s PROPERTIES TIMEOUT 600 COST 5000)
   else()
-    add_test(NAME fuzz_voxel_map_60s COMMAND ${CMAKE_COMMAND} -E echo "clang++-14 not found (bash .ci/install-deps installs it)")
-    set_tests_properties(fuzz_voxel_map_60s PROPERTIES WILL_FAIL TRUE)
+    foreach(_fuzz fuzz_voxel_map_60s fuzz_readers_30s)
+      add_test(NAME ${_fuzz} COMMAND ${CMAKE_COMMAND} -E echo "clang++-14 not found (bash .ci/install-deps installs it)")
+      set_tests_properties(${_fuzz} PROPERTIES WILL_FAIL TRUE)
+    endforeach()
   endif()
 endif()

@@ -8,13 +8,17 @@
 #include <cstdint>
 #include <cstring>
 #include <fstream>
+#include <istream>
 #include <iterator>
+#include <limits>
 #include <sstream>
 #include <stdexcept>
 #include <string>
 #include <vector>
 
 #include <Eigen/Core>
+
+#include "datasets/stream_bytes.hpp"
 
 namespace vmpp_examples {
 
@@ -72,11 +76,10 @@ inline double pcdDecode(char type, int size, const unsigned char* p) {
 }
 }  // namespace detail
 
-/// Reads the x, y, z fields of a PCD file (any VERSION 0.7 style header).
-inline std::vector<Eigen::Vector3f> readPcd(const std::string& path) {
-  std::ifstream in(path, std::ios::binary);
-  if (!in) throw std::runtime_error(path + ": cannot open file");
-  auto fail = [&](const std::string& why) -> void { throw std::runtime_error(path + ": " + why); };
+/// Reads the x, y, z fields of a PCD stream (any VERSION 0.7 style header); `name` (the file)
+/// begins every error message.
+inline std::vector<Eigen::Vector3f> readPcd(std::istream& in, const std::string& name) {
+  auto fail = [&](const std::string& why) -> void { throw std::runtime_error(name + ": " + why); };
   std::vector<std::string> fields;
   std::vector<int> sizes, counts;
   std::vector<char> types;
@@ -114,15 +117,23 @@ inline std::vector<Eigen::Vector3f> readPcd(const std::string& path) {
   if (counts.empty()) counts.assign(fields.size(), 1);
   if (sizes.size() != fields.size() || types.size() != fields.size() || counts.size() != fields.size())
     fail("FIELDS, SIZE, TYPE and COUNT disagree in length");
-  if (points < 0) points = width * height;
-  if (points < 0) fail("header gives neither POINTS nor WIDTH");
+  if (points < 0) {
+    if (width < 0 || height < 0) fail("header gives neither POINTS nor WIDTH and HEIGHT >= 0");
+    if (height != 0 && width > std::numeric_limits<long long>::max() / height)
+      fail("WIDTH x HEIGHT is too large");
+    points = width * height;
+  }
   const auto n = static_cast<std::size_t>(points);
+  // The body's size, to check what the header declares before anything is allocated for it.
+  const std::size_t body_bytes = remainingBytes(in);
   int fx = -1, fy = -1, fz = -1;
   std::vector<std::size_t> offset(fields.size());
   std::size_t row = 0;
   for (std::size_t i = 0; i < fields.size(); ++i) {
     if (types[i] != 'F' && types[i] != 'I' && types[i] != 'U') fail("unknown TYPE '" + std::string(1, types[i]) + "'");
     if (sizes[i] != 1 && sizes[i] != 2 && sizes[i] != 4 && sizes[i] != 8) fail("unsupported SIZE " + std::to_string(sizes[i]));
+    if (types[i] == 'F' && sizes[i] != 4 && sizes[i] != 8)
+      fail("field '" + fields[i] + "': TYPE F needs SIZE 4 or 8, not " + std::to_string(sizes[i]));
     if (counts[i] < 1) fail("COUNT must be >= 1");
     if (fields[i] == "x") fx = int(i);
     if (fields[i] == "y") fy = int(i);
@@ -132,8 +143,11 @@ inline std::vector<Eigen::Vector3f> readPcd(const std::string& path) {
   }
   if (fx < 0 || fy < 0 || fz < 0) fail("FIELDS lack x, y or z");
   std::vector<Eigen::Vector3f> pts;
-  pts.reserve(n);
   const int idx[3] = {fx, fy, fz};
+  const auto truncated = [&](std::size_t bytes_needed_per_point) {
+    fail("truncated body: " + std::to_string(body_bytes) + " bytes for " + std::to_string(n) + " points of " +
+         std::to_string(bytes_needed_per_point) + (data == "ascii" ? " or more" : "") + " bytes");
+  };
 
   if (data == "ascii") {
     // Values per line: the sum of the counts; x, y, z are the first element of their fields.
@@ -143,6 +157,9 @@ inline std::vector<Eigen::Vector3f> readPcd(const std::string& path) {
       first[i] = per_line;
       per_line += std::size_t(counts[i]);
     }
+    // A value takes a digit and a separator at the least.
+    if (n > 0 && n - 1 > body_bytes / (2 * per_line)) truncated(2 * per_line);
+    pts.reserve(n);
     for (std::size_t i = 0; i < n; ++i) {
       if (!std::getline(in, line)) fail("truncated body: " + std::to_string(i) + " of " + std::to_string(n) + " points");
       std::istringstream ls(line);
@@ -154,6 +171,8 @@ inline std::vector<Eigen::Vector3f> readPcd(const std::string& path) {
     return pts;
   }
   if (data == "binary") {
+    if (n > body_bytes / row) truncated(row);
+    pts.reserve(n);
     std::vector<unsigned char> body(row * n);
     in.read(reinterpret_cast<char*>(body.data()), std::streamsize(body.size()));
     if (std::size_t(in.gcount()) != body.size())
@@ -173,8 +192,17 @@ inline std::vector<Eigen::Vector3f> readPcd(const std::string& path) {
     in.read(reinterpret_cast<char*>(sizes_hdr), sizeof(sizes_hdr));
     if (in.gcount() != std::streamsize(sizeof(sizes_hdr))) fail("truncated body: no compressed-size header");
     const std::uint32_t compressed = sizes_hdr[0], uncompressed = sizes_hdr[1];
-    if (uncompressed != row * n)
-      fail("compressed body decompresses to " + std::to_string(uncompressed) + " bytes, the header implies " + std::to_string(row * n));
+    if (n > std::numeric_limits<std::uint32_t>::max() / row || uncompressed != row * n)
+      fail("compressed body decompresses to " + std::to_string(uncompressed) + " bytes, the header implies " +
+           std::to_string(n) + " points of " + std::to_string(row) + " bytes");
+    if (compressed > body_bytes - sizeof(sizes_hdr))
+      fail("truncated body: " + std::to_string(body_bytes - sizeof(sizes_hdr)) + " of " + std::to_string(compressed) +
+           " compressed bytes");
+    // An LZF back reference of 3 bytes gives at most 264: no stream expands more than 88 times.
+    if (uncompressed / 88 > compressed)
+      fail("corrupt compressed body: " + std::to_string(compressed) + " bytes cannot decompress to " +
+           std::to_string(uncompressed));
+    pts.reserve(n);
     std::vector<unsigned char> packed(compressed);
     in.read(reinterpret_cast<char*>(packed.data()), std::streamsize(compressed));
     if (std::size_t(in.gcount()) != compressed)
@@ -195,6 +223,13 @@ inline std::vector<Eigen::Vector3f> readPcd(const std::string& path) {
   }
   fail("unsupported DATA '" + data + "'");
   return pts;
+}
+
+/// Reads the x, y, z fields of a PCD file (any VERSION 0.7 style header).
+inline std::vector<Eigen::Vector3f> readPcd(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) throw std::runtime_error(path + ": cannot open file");
+  return readPcd(in, path);
 }
 
 }  // namespace vmpp_examples

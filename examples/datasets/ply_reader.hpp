@@ -6,12 +6,15 @@
 #include <cstdint>
 #include <cstring>
 #include <fstream>
+#include <istream>
 #include <sstream>
 #include <stdexcept>
 #include <string>
 #include <vector>
 
 #include <Eigen/Core>
+
+#include "datasets/stream_bytes.hpp"
 
 namespace vmpp_examples {
 
@@ -46,13 +49,11 @@ inline double plyDecode(const std::string& t, const unsigned char* p, bool swap)
 
 }  // namespace detail
 
-/// Reads the vertex positions of a PLY file. Throws std::runtime_error("<path>: <problem>") for a
-/// missing file, a malformed header, a vertex element without x/y/z, list properties in or before
-/// the vertex element of a binary file, or a truncated body.
-inline std::vector<Eigen::Vector3f> readPly(const std::string& path) {
-  std::ifstream in(path, std::ios::binary);
-  if (!in) throw std::runtime_error(path + ": cannot open file");
-  auto fail = [&](const std::string& why) -> void { throw std::runtime_error(path + ": " + why); };
+/// Reads the vertex positions of a PLY stream. Throws std::runtime_error("<name>: <problem>") for a
+/// malformed header, a vertex element without x/y/z, list properties in or before the vertex
+/// element of a binary file, or a truncated body.
+inline std::vector<Eigen::Vector3f> readPly(std::istream& in, const std::string& name) {
+  auto fail = [&](const std::string& why) -> void { throw std::runtime_error(name + ": " + why); };
   std::string line;
   if (!std::getline(in, line) || line.substr(0, 3) != "ply") fail("not a PLY file (no 'ply' magic line)");
   std::string format;
@@ -117,8 +118,13 @@ inline std::vector<Eigen::Vector3f> readPly(const std::string& path) {
   if (ix < 0 || iy < 0 || iz < 0) fail("vertex element lacks x, y or z");
 
   std::vector<Eigen::Vector3f> pts;
-  pts.reserve(ve.count);
+  // The body's size, to check the element counts against it before anything is allocated for them.
+  const std::size_t body_bytes = remainingBytes(in);
   if (format == "ascii") {
+    // A vertex line holds a value (a digit and a separator at the least) for each property.
+    if (ve.count > 0 && ve.count - 1 > body_bytes / (2 * ve.props.size()))
+      fail("truncated body: " + std::to_string(body_bytes) + " bytes for " + std::to_string(ve.count) + " vertices");
+    pts.reserve(ve.count);
     // Skip the lines of elements before the vertex element.
     std::size_t skip = 0;
     for (std::size_t i = 0; i < vi; ++i) skip += elements[i].count;
@@ -139,9 +145,13 @@ inline std::vector<Eigen::Vector3f> readPly(const std::string& path) {
   for (std::size_t i = 0; i <= vi; ++i)
     for (const auto& p : elements[i].props)
       if (p.list) fail("list property '" + p.name + "' in or before the vertex element is not supported in binary files");
+  std::size_t left = body_bytes;  // bytes after the elements skipped so far
   for (std::size_t i = 0; i < vi; ++i) {
     std::size_t row = 0;
     for (const auto& p : elements[i].props) row += std::size_t(detail::plyTypeSize(p.type));
+    if (row > 0 && elements[i].count > left / row)
+      fail("truncated body: element '" + elements[i].name + "' needs more than the file's " + std::to_string(body_bytes) + " bytes");
+    left -= row * elements[i].count;
     in.seekg(static_cast<std::streamoff>(row * elements[i].count), std::ios::cur);
   }
   std::vector<std::size_t> offset(ve.props.size());
@@ -150,6 +160,10 @@ inline std::vector<Eigen::Vector3f> readPly(const std::string& path) {
     offset[i] = row;
     row += std::size_t(detail::plyTypeSize(ve.props[i].type));
   }
+  if (ve.count > left / row)
+    fail("truncated body: " + std::to_string(left) + " bytes for " + std::to_string(ve.count) + " vertices of " +
+         std::to_string(row) + " bytes");
+  pts.reserve(ve.count);
   std::vector<unsigned char> body(row * ve.count);
   in.read(reinterpret_cast<char*>(body.data()), static_cast<std::streamsize>(body.size()));
   if (static_cast<std::size_t>(in.gcount()) != body.size())
@@ -161,6 +175,14 @@ inline std::vector<Eigen::Vector3f> readPly(const std::string& path) {
                      float(detail::plyDecode(ve.props[std::size_t(iz)].type, r + offset[std::size_t(iz)], swap)));
   }
   return pts;
+}
+
+/// Reads the vertex positions of a PLY file; as readPly(stream), and "cannot open file" for a
+/// missing one.
+inline std::vector<Eigen::Vector3f> readPly(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) throw std::runtime_error(path + ": cannot open file");
+  return readPly(in, path);
 }
 
 }  // namespace vmpp_examples

@@ -4,6 +4,7 @@
 
 #include <filesystem>
 #include <fstream>
+#include <sstream>
 
 #include "datasets/pcd_reader.hpp"
 #include "examples/scratch.hpp"
@@ -101,4 +102,40 @@ TEST_CASE("PCD: bad files name the file and the problem", "[pcd][bad_input]") {
   CHECK_THROWS_WITH(vmpp_examples::readPcd(write("usize.pcd", hdr + "DATA binary_compressed\n" + bytesOf(std::uint32_t(4)) +
                                                                   bytesOf(std::uint32_t(99)) + bad_lzf)),
                     Catch::Contains("decompresses to 99 bytes"));
+}
+
+TEST_CASE("PCD: sizes a header declares are checked against the body before anything is allocated",
+          "[pcd][bad_input]") {
+  // Found by tests/fuzz/fuzz_readers.cpp: each of these allocated what the header said (up to
+  // exabytes) or read past the body before the checks below.
+  const auto fails = [](const std::string& bytes, const std::string& expect) {
+    std::istringstream in(bytes, std::ios::binary);
+    CHECK_THROWS_WITH(vmpp_examples::readPcd(in, "mem.pcd"), Catch::Contains("mem.pcd") && Catch::Contains(expect));
+  };
+  const std::string hdr = "FIELDS x y z\nSIZE 4 4 4\nTYPE F F F\n";
+  // A compressed size beyond the file (it was allocated before the read found the body short).
+  fails(hdr + "POINTS 2\nDATA binary_compressed\n" + bytesOf(std::uint32_t(3355508018u)) + bytesOf(std::uint32_t(24)) +
+            lzfLiterals(std::string(24, '\0')),
+        "truncated body: 25 of 3355508018 compressed bytes");
+  // A stream that would have to expand more than LZF can.
+  fails(hdr + "POINTS 100\nDATA binary_compressed\n" + bytesOf(std::uint32_t(2)) + bytesOf(std::uint32_t(1200)) + "ab",
+        "cannot decompress to 1200");
+  fails(hdr + "POINTS 1000000000000000\nDATA binary\n" + std::string(24, '\0'), "truncated body: 24 bytes");
+  fails(hdr + "POINTS 1000000000000000\nDATA ascii\n1 2 3\n", "truncated body");
+  fails(hdr + "WIDTH 4000000000000\nHEIGHT 4000000000000\nDATA ascii\n", "too large");
+  // TYPE F of one byte was decoded as a 4-byte float, reading past the end of the body.
+  fails("FIELDS x y z\nSIZE 4 4 1\nTYPE F F F\nPOINTS 1\nDATA binary\n" + std::string(9, '\0'), "TYPE F needs SIZE 4 or 8, not 1");
+}
+
+TEST_CASE("PCD: a stream reads as the file does", "[pcd]") {
+  std::string body;
+  for (int i = 0; i < 3; ++i) body += bytesOf(kX[i]) + bytesOf(kY[i]) + bytesOf(float(kZ[i]));
+  const std::string bytes = "FIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nPOINTS 3\nDATA binary\n" + body;
+  std::ofstream(scratch("stream.pcd"), std::ios::binary) << bytes;
+  std::istringstream in(bytes, std::ios::binary);
+  const auto from_stream = vmpp_examples::readPcd(in, "mem.pcd");
+  const auto from_file = vmpp_examples::readPcd(scratch("stream.pcd"));
+  REQUIRE(from_stream.size() == 3);
+  CHECK(from_stream == from_file);
+  CHECK(from_stream[2] == Eigen::Vector3f(kX[2], kY[2], float(kZ[2])));
 }

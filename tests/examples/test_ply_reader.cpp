@@ -4,6 +4,7 @@
 
 #include <cstdio>
 #include <fstream>
+#include <sstream>
 #include <string>
 
 #include "datasets/ply_reader.hpp"
@@ -61,4 +62,36 @@ TEST_CASE("PLY: bad files give an error naming the file and the problem", "[ply]
   CHECK_THROWS_WITH(vmpp_examples::readPly(scratch("trunc.ply")), Catch::Contains("trunc.ply") && Catch::Contains("truncated"));
   writeFile(scratch("fmt.ply"), "ply\nformat binary_middle_endian 1.0\nelement vertex 0\nend_header\n");
   CHECK_THROWS_WITH(vmpp_examples::readPly(scratch("fmt.ply")), Catch::Contains("unsupported format"));
+}
+
+TEST_CASE("PLY: element counts are checked against the body before anything is allocated", "[ply][bad_input]") {
+  // Found by tests/fuzz/fuzz_readers.cpp: a count of 4·10¹⁶ vertices was reserved at once.
+  const auto fails = [](const std::string& bytes, const std::string& expect) {
+    std::istringstream in(bytes, std::ios::binary);
+    CHECK_THROWS_WITH(vmpp_examples::readPly(in, "mem.ply"), Catch::Contains("mem.ply") && Catch::Contains(expect));
+  };
+  const std::string xyz = "property float x\nproperty float y\nproperty float z\n";
+  for (const char* format : {"binary_little_endian", "ascii"}) {
+    INFO(format);
+    const std::string head = std::string("ply\nformat ") + format + " 1.0\nelement vertex 41333333333333333\n" + xyz;
+    fails(head + "end_header", "truncated body: 0 bytes");  // nothing after the header, not even its newline
+    fails(head + "end_header\n" + std::string(24, '\0'), "truncated body: 24 bytes");
+  }
+  // An element before the vertices that the body cannot hold.
+  fails("ply\nformat binary_little_endian 1.0\nelement camera 1000000000000\nproperty double k\nelement vertex 1\n" + xyz +
+            "end_header\n" + std::string(12, '\0'),
+        "element 'camera' needs more than");
+}
+
+TEST_CASE("PLY: a stream reads as the file does", "[ply]") {
+  const std::string bytes = "ply\nformat binary_little_endian 1.0\nelement vertex 2\n"
+                            "property float x\nproperty float y\nproperty float z\nend_header\n" +
+                            raw(1.5f, false) + raw(-2.0f, false) + raw(3.0f, false) + raw(4.0f, false) +
+                            raw(5.0f, false) + raw(6.25f, false);
+  writeFile(scratch("stream.ply"), bytes);
+  std::istringstream in(bytes, std::ios::binary);
+  const auto from_stream = vmpp_examples::readPly(in, "mem.ply");
+  REQUIRE(from_stream.size() == 2);
+  CHECK(from_stream == vmpp_examples::readPly(scratch("stream.ply")));
+  CHECK(from_stream[1] == Eigen::Vector3f(4, 5, 6.25f));
 }
