@@ -247,7 +247,10 @@ set_tests_properties(vmpp_sim_bad_copies PROPERTIES FIXTURES_REQUIRED sim_sequen
 foreach(_case "imu|bad_imu|imu.csv: line 3 does not hold 7 numbers"
               "truncated|truncated|000003.bin: truncated scan"
               "times|times|times.txt: 79 scan times for 80 scans"
-              "missing|no_such|no_such: no such folder")
+              "missing|no_such|no_such: no such folder"
+              "imu_backwards|imu_backwards|imu.csv: line 3: time -1.000000 s is before the previous sample's"
+              "calibration|bad_calibration|calibration.txt: T_body_lidar's first three columns are not a rotation"
+              "ground_truth|bad_ground_truth|ground_truth.tum: line 2 does not hold 8 numbers")
   string(REPLACE "|" ";" _parts "${_case}")
   list(GET _parts 0 _name)
   list(GET _parts 1 _dir)

@@ -43,10 +43,9 @@ inline std::vector<Eigen::Vector3f> readKittiBin(const std::string& path) {
   return pts;
 }
 
-/// Reads a KITTI pose file: 12 numbers a line, the first three rows of T_world_scan.
-inline std::vector<Eigen::Isometry3d> readKittiPoses(const std::string& path) {
-  std::ifstream in(path);
-  if (!in) throw std::runtime_error(path + ": cannot open file");
+/// Reads KITTI poses from a stream: 12 numbers a line, the first three rows of T_world_scan; `path`
+/// (the file) begins every error message.
+inline std::vector<Eigen::Isometry3d> readKittiPoses(std::istream& in, const std::string& path) {
   std::vector<Eigen::Isometry3d> poses;
   std::string line;
   for (std::size_t n = 1; std::getline(in, line); ++n) {
@@ -59,6 +58,8 @@ inline std::vector<Eigen::Isometry3d> readKittiPoses(const std::string& path) {
     const Eigen::Matrix3d R = M.topLeftCorner<3, 3>();
     if ((R.transpose() * R - Eigen::Matrix3d::Identity()).norm() > 1e-3)
       throw std::runtime_error(path + ": line " + std::to_string(n) + " is not a rotation");
+    if (R.determinant() < 0)
+      throw std::runtime_error(path + ": line " + std::to_string(n) + " is a reflection, not a rotation (determinant -1)");
     Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
     const Eigen::JacobiSVD<Eigen::Matrix3d> svd(R, Eigen::ComputeFullU | Eigen::ComputeFullV);
     T.linear() = svd.matrixU() * svd.matrixV().transpose();  // re-orthonormalise printed rotations
@@ -66,6 +67,13 @@ inline std::vector<Eigen::Isometry3d> readKittiPoses(const std::string& path) {
     poses.push_back(T);
   }
   return poses;
+}
+
+/// Reads a KITTI pose file (readKittiPoses(stream)), "cannot open file" for a missing one.
+inline std::vector<Eigen::Isometry3d> readKittiPoses(const std::string& path) {
+  std::ifstream in(path);
+  if (!in) throw std::runtime_error(path + ": cannot open file");
+  return readKittiPoses(in, path);
 }
 
 /// A KITTI-layout sequence: scan files in order, times (when times.txt exists) and reference poses

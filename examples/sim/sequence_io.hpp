@@ -146,6 +146,9 @@ inline Sequence readSequence(const std::string& dir) {
       if (!(ls >> m.t >> m.gyro_radps.x() >> m.gyro_radps.y() >> m.gyro_radps.z() >> m.acc_mps2.x() >> m.acc_mps2.y() >>
             m.acc_mps2.z()))
         throw std::runtime_error((fs::path(dir) / "imu.csv").string() + ": line " + std::to_string(n) + " does not hold 7 numbers");
+      if (!q.imu.empty() && !(m.t >= q.imu.back().t))
+        throw std::runtime_error((fs::path(dir) / "imu.csv").string() + ": line " + std::to_string(n) + ": time " +
+                                 std::to_string(m.t) + " s is before the previous sample's");
       q.imu.push_back(m);
     }
     if (q.imu.empty()) throw std::runtime_error((fs::path(dir) / "imu.csv").string() + ": no IMU samples");
@@ -153,16 +156,33 @@ inline Sequence readSequence(const std::string& dir) {
   if (fs::exists(fs::path(dir) / "calibration.txt")) {
     auto f = open("calibration.txt");
     Eigen::Matrix4d M = Eigen::Matrix4d::Identity();
+    const std::string name = (fs::path(dir) / "calibration.txt").string();
     for (int i = 0; i < 12; ++i)
-      if (!(f >> M(i / 4, i % 4))) throw std::runtime_error((fs::path(dir) / "calibration.txt").string() + ": fewer than 12 numbers");
-    q.T_body_lidar.matrix() = M;
+      if (!(f >> M(i / 4, i % 4))) throw std::runtime_error(name + ": fewer than 12 numbers");
+    const Eigen::Matrix3d R = M.topLeftCorner<3, 3>();
+    if (!M.allFinite() || (R.transpose() * R - Eigen::Matrix3d::Identity()).norm() > 1e-3 || R.determinant() < 0)
+      throw std::runtime_error(name + ": T_body_lidar's first three columns are not a rotation");
+    const Eigen::JacobiSVD<Eigen::Matrix3d> svd(R, Eigen::ComputeFullU | Eigen::ComputeFullV);
+    q.T_body_lidar.linear() = svd.matrixU() * svd.matrixV().transpose();  // re-orthonormalise printed digits
+    q.T_body_lidar.translation() = M.topRightCorner<3, 1>();
   }
   if (fs::exists(fs::path(dir) / "ground_truth.tum")) {
     auto f = open("ground_truth.tum");
-    double t, x, y, z, qx, qy, qz, qw;
-    while (f >> t >> x >> y >> z >> qx >> qy >> qz >> qw) {
+    const std::string name = (fs::path(dir) / "ground_truth.tum").string();
+    std::string line;
+    for (std::size_t n = 1; std::getline(f, line); ++n) {
+      if (line.find_first_not_of(" \t\r") == std::string::npos || line[line.find_first_not_of(" \t")] == '#') continue;
+      std::istringstream ls(line);
+      double t, x, y, z, qx, qy, qz, qw;
+      const auto bad = [&](const std::string& why) { throw std::runtime_error(name + ": line " + std::to_string(n) + " " + why); };
+      if (!(ls >> t >> x >> y >> z >> qx >> qy >> qz >> qw)) bad("does not hold 8 numbers (t x y z qx qy qz qw)");
+      const Eigen::Quaterniond rot(qw, qx, qy, qz);
+      if (!std::isfinite(t) || !Eigen::Vector3d(x, y, z).allFinite() || !rot.coeffs().allFinite()) bad("is not finite");
+      // TUM writers print unit quaternions; a norm far from 1 is a corrupt line, not rounding.
+      if (std::abs(rot.norm() - 1.0) > 1e-3) bad("has a quaternion of norm " + std::to_string(rot.norm()) + ", not 1");
+      if (!q.gt_times.empty() && !(t > q.gt_times.back())) bad("is not later than the line before");
       Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
-      T.linear() = Eigen::Quaterniond(qw, qx, qy, qz).normalized().toRotationMatrix();
+      T.linear() = rot.normalized().toRotationMatrix();
       T.translation() = Eigen::Vector3d(x, y, z);
       q.gt_times.push_back(t);
       q.gt_poses.push_back(T);

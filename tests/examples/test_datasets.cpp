@@ -3,7 +3,9 @@
 #include <catch2/catch.hpp>
 
 #include <filesystem>
+#include <cmath>
 #include <fstream>
+#include <sstream>
 
 #include "datasets/kitti.hpp"
 #include "datasets/trajectory.hpp"
@@ -108,4 +110,19 @@ TEST_CASE("KITTI sequence reading and its bad input", "[kitti][bad_input]") {
   CHECK_THROWS_WITH(vmpp_examples::openKittiSequence(dir), Catch::Contains("not a rotation"));
   std::ofstream(dir + "/times.txt") << "0.0\n";
   CHECK_THROWS_WITH(vmpp_examples::openKittiSequence(dir), Catch::Contains("1 times for 2 scans"));
+}
+
+TEST_CASE("KITTI poses: a reflection is refused, and a stream reads as the file does", "[kitti][bad_input]") {
+  // R orthonormal with determinant -1 passed the orthonormality check and became an improper
+  // "rotation" after re-orthonormalisation.
+  std::istringstream mirrored("1 0 0 0 0 1 0 0 0 0 -1 0\n");
+  CHECK_THROWS_WITH(vmpp_examples::readKittiPoses(mirrored, "mirror.txt"),
+                    Catch::Contains("mirror.txt") && Catch::Contains("line 1 is a reflection"));
+  const std::string text = "1 0 0 1.5 0 1 0 -2 0 0 1 0.25\n\n0 -1 0 3 1 0 0 4 0 0 1 5\n";
+  std::istringstream in(text);
+  const auto poses = vmpp_examples::readKittiPoses(in, "mem.txt");
+  REQUIRE(poses.size() == 2);
+  CHECK(poses[0].translation().isApprox(Eigen::Vector3d(1.5, -2, 0.25)));
+  CHECK(poses[1].linear().isApprox(Eigen::AngleAxisd(M_PI / 2, Eigen::Vector3d::UnitZ()).toRotationMatrix(), 1e-12));
+  CHECK(poses[1].translation().isApprox(Eigen::Vector3d(3, 4, 5)));
 }
