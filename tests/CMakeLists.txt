@@ -209,6 +209,20 @@ add_test(NAME vmpp_lo_needs_input COMMAND ${CMAKE_COMMAND} "-DCMD=$<TARGET_FILE:
                                           "-DEXPECT=give --kitti DIR or --scene NAME" -P ${CMAKE_CURRENT_SOURCE_DIR}/cmake/expect_failure.cmake)
 add_test(NAME vmpp_lo_kitti_or_scene COMMAND ${CMAKE_COMMAND} "-DCMD=$<TARGET_FILE:vmpp_lo>;--kitti;x;--scene;street"
                                           "-DEXPECT=excludes" -P ${CMAKE_CURRENT_SOURCE_DIR}/cmake/expect_failure.cmake)
+# Numbers that are not finite are refused by name (CLI11's own checks let NaN through), and so is an
+# empty range window.
+foreach(_case "nan|--downsample;nan|--downsample: nan is not a finite number > 0"
+              "inf|--prior-rotation;inf|--prior-rotation: inf is not a finite number > 0"
+              "negative|--min-range;-1|--min-range: -1 is not a finite number >= 0"
+              "range|--min-range;5;--max-range;1|--min-range \\(5 m\\) must be below --max-range \\(1 m\\)")
+  string(REPLACE "|" ";" _parts "${_case}")
+  list(GET _parts 0 _name)
+  list(SUBLIST _parts 1 -1 _rest)
+  list(POP_BACK _rest _expect)
+  add_test(NAME vmpp_lo_bad_number_${_name}
+           COMMAND ${CMAKE_COMMAND} "-DCMD=$<TARGET_FILE:vmpp_lo>;--scene;corridor;${_rest}" "-DEXPECT=${_expect}"
+                   -P ${CMAKE_CURRENT_SOURCE_DIR}/cmake/expect_failure.cmake)
+endforeach()
 
 # The seed campaign script (examples/odometry/sim_campaign.py, Debian's /usr/bin/python3): a paired
 # comparison of two spellings of the same settings, and the clear failures.

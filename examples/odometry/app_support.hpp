@@ -10,6 +10,8 @@
 
 #include <CLI/CLI.hpp>
 
+#include "common/number_checks.hpp"
+
 #include <vmpp/core/plane_accumulator.hpp>
 
 #include "odometry/worker_pool.hpp"
@@ -39,7 +41,7 @@ inline void addExcessScatterOptions(CLI::App& app, vmpp::PlaneFitSettings<double
   app.add_option("--excess-scatter-sigma", fit.excess_scatter_sigma,
                  "the excess is counted when the scatter is beyond the noise by this many standard deviations "
                  "(one-sided; 2.33: 99 %)")
-      ->check(CLI::NonNegativeNumber)
+      ->check(vmpp_examples::kNonNegativeFinite)
       ->capture_default_str();
 }
 

@@ -23,6 +23,8 @@
 
 #include <CLI/CLI.hpp>
 
+#include "common/number_checks.hpp"
+
 #include <vmpp/vmpp.hpp>
 
 #include "datasets/trajectory.hpp"
@@ -47,11 +49,11 @@ int main(int argc, char** argv) {
       ->check(CLI::IsMember({"corridor", "street", "forest", "dynamic"}));
   app.add_option("--lidar", lidar, "simulated LiDAR: spinning, rosette")->check(CLI::IsMember({"spinning", "rosette"}));
   app.add_option("--seed", seed, "simulation seed");
-  app.add_option("--duration", duration_s, "simulate only the first seconds (0: whole path)")->check(CLI::NonNegativeNumber);
+  app.add_option("--duration", duration_s, "simulate only the first seconds (0: whole path)")->check(vmpp_examples::kNonNegativeFinite);
   app.add_option("--laps", laps, "times round the scene's loop (0: the scene's own: dynamic 2, others 1)")
-      ->check(CLI::NonNegativeNumber);
+      ->check(vmpp_examples::kNonNegativeFinite);
   app.add_option("--corner-transition", corner_transition_s, vmpp_sim::kCornerTransitionHelp)
-      ->check(CLI::NonNegativeNumber);
+      ->check(vmpp_examples::kNonNegativeFinite);
   app.add_option("--kitti", kitti_dir, "read a sequence written by vmpp_sim instead of simulating");
   app.add_option("--out", out_path, "estimated trajectory (TUM)");
   app.add_option("--ground-truth-out", gt_path, "ground truth at the scan ends (TUM)");
@@ -59,15 +61,15 @@ int main(int argc, char** argv) {
   app.add_option("--summary", summary_path, "also write the JSON summary to this file");
   app.add_option("--plot", plot_path, "PNG: trajectory against ground truth and a top view of the fathers");
   app.add_flag("--no-plot", no_plot, "do not make the PNG");
-  app.add_option("--voxel-size", lio.map.voxel_size_m, "map voxel size, m")->check(CLI::PositiveNumber);
-  app.add_option("--downsample", lio.downsample_leaf_m, "voxel-grid leaf for each scan, m")->check(CLI::PositiveNumber);
+  app.add_option("--voxel-size", lio.map.voxel_size_m, "map voxel size, m")->check(vmpp_examples::kPositiveFinite);
+  app.add_option("--downsample", lio.downsample_leaf_m, "voxel-grid leaf for each scan, m")->check(vmpp_examples::kPositiveFinite);
   app.add_option("--downsample-merge", lio.downsample_merge_m,
                  "down-sampling: two face-neighbour cells whose centroids both lie this close to their common face "
                  "become one (a surface near a face is split by its noise; 0: off), m; 0.06 is 3 sigma of the 2 cm "
                  "range noise")
-      ->check(CLI::NonNegativeNumber)
+      ->check(vmpp_examples::kNonNegativeFinite)
       ->capture_default_str();
-  app.add_option("--iterations", lio.max_iterations, "IESKF iterations per scan")->check(CLI::PositiveNumber);
+  app.add_option("--iterations", lio.max_iterations, "IESKF iterations per scan")->check(vmpp_examples::kPositiveFinite);
   vmpp_examples::addExcessScatterOptions(app, lio.map.fit);
   app.add_flag("--no-merging", no_merging, "keep every voxel's plane (no fathers)");
   app.add_option("--assign-by-projection", lio.map.assign_by_projection,

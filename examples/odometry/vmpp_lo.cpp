@@ -22,6 +22,8 @@
 
 #include <CLI/CLI.hpp>
 
+#include "common/number_checks.hpp"
+
 #include <vmpp/vmpp.hpp>
 
 #include "datasets/kitti.hpp"
@@ -60,10 +62,10 @@ int main(int argc, char** argv) {
       ->needs(scene_opt);
   app.add_option("--seed", seed, "simulation seed")->needs(scene_opt);
   app.add_option("--duration", duration_s, "simulate only the first seconds (0: the whole path)")
-      ->check(CLI::NonNegativeNumber)
+      ->check(vmpp_examples::kNonNegativeFinite)
       ->needs(scene_opt);
   app.add_option("--corner-transition", corner_transition_s, vmpp_sim::kCornerTransitionHelp)
-      ->check(CLI::NonNegativeNumber)
+      ->check(vmpp_examples::kNonNegativeFinite)
       ->needs(scene_opt);
   app.add_option("--deskew-passes", deskew_passes,
                  "with per-point times (--scene): align each sweep this often, de-skewed first by the last motion, "
@@ -76,24 +78,24 @@ int main(int argc, char** argv) {
       ->check(CLI::IsMember({"continuous", "passes"}));
   app.add_option("--continuity-rotation", lo.continuity_rotation_sigma_rad,
                  "continuous de-skew: sigma of the sweep start's rotation about the previous pose, rad")
-      ->check(CLI::PositiveNumber);
+      ->check(vmpp_examples::kPositiveFinite);
   app.add_option("--continuity-translation", lo.continuity_translation_sigma_m,
                  "continuous de-skew: sigma of the sweep start's position about the previous pose, m")
-      ->check(CLI::PositiveNumber);
+      ->check(vmpp_examples::kPositiveFinite);
   app.add_option("--shared-plane-errors", lo.align.shared_plane_errors,
                  "pose covariance counts the error the points on one plane share (1, default) or is H^-1 (0)");
   app.add_option("--unsure-points-over-prior", lo.unsure_points_over_prior_information,
                  "a scan is unsure where in some direction the points tell less of the pose than this many times the "
                  "motion prior does (0: off)")
-      ->check(CLI::NonNegativeNumber);
+      ->check(vmpp_examples::kNonNegativeFinite);
   app.add_option("--retry-inlier-ratio", lo.retry_inlier_ratio,
                  "re-initialise a scan from two further starts when its inlier fraction is below this fraction of the "
                  "median so far (0: never)")
-      ->check(CLI::NonNegativeNumber);
+      ->check(vmpp_examples::kNonNegativeFinite);
   app.add_option("--static-start", static_start_s,
                  "the sensor stands still for this many seconds from the first scan: those scans go into the map at "
                  "the first pose, unaligned (needs scan times: --scene, or DIR/times.txt); overrides --standstill")
-      ->check(CLI::NonNegativeNumber);
+      ->check(vmpp_examples::kNonNegativeFinite);
   std::string standstill = "auto";
   app.add_option("--standstill", standstill,
                  "auto: while each scan's ranges match, bearing by bearing and within the range noise, those of the "
@@ -110,37 +112,39 @@ int main(int argc, char** argv) {
                  "poses and /usr/bin/python3 with python3-matplotlib; writes --out and --reference-out beside it "
                  "when they are not given)");
   app.add_option("--summary", summary_path, "also write the JSON summary to this file");
-  app.add_option("--downsample", leaf_m, "voxel-grid leaf for each scan, m")->check(CLI::PositiveNumber);
+  app.add_option("--downsample", leaf_m, "voxel-grid leaf for each scan, m")->check(vmpp_examples::kPositiveFinite);
   app.add_option("--first-scan-downsample", first_leaf_m,
                  "voxel-grid leaf for the first scan, m: it starts the map alone, so it is inserted finer than "
                  "--downsample for the second scan to find planes")
-      ->check(CLI::PositiveNumber);
+      ->check(vmpp_examples::kPositiveFinite);
   app.add_option("--downsample-merge", merge_m,
                  "down-sampling: two face-neighbour cells whose centroids both lie this close to their common face "
                  "become one (a surface near a face is split by its noise; 0: off), m; default 0.06 (3 sigma of the "
                  "2 cm range noise), 0 with trace admission")
-      ->check(CLI::NonNegativeNumber);
-  app.add_option("--min-range", min_range_m, "drop returns closer than this, m")->check(CLI::NonNegativeNumber);
-  app.add_option("--max-range", max_range_m, "drop returns farther than this, m")->check(CLI::PositiveNumber);
-  app.add_option("--voxel-size", map_settings.voxel_size_m, "map voxel size, m")->check(CLI::PositiveNumber);
-  app.add_option("--iterations", align.max_iterations, "Gauss-Newton iterations per scan")->check(CLI::PositiveNumber);
-  app.add_option("--prior-rotation", align.prior_rotation_sigma_rad, "prediction uncertainty (rotation), rad");
-  app.add_option("--prior-translation", align.prior_translation_sigma_m, "prediction uncertainty (translation), m");
+      ->check(vmpp_examples::kNonNegativeFinite);
+  app.add_option("--min-range", min_range_m, "drop returns closer than this, m")->check(vmpp_examples::kNonNegativeFinite);
+  app.add_option("--max-range", max_range_m, "drop returns farther than this, m")->check(vmpp_examples::kPositiveFinite);
+  app.add_option("--voxel-size", map_settings.voxel_size_m, "map voxel size, m")->check(vmpp_examples::kPositiveFinite);
+  app.add_option("--iterations", align.max_iterations, "Gauss-Newton iterations per scan")->check(vmpp_examples::kPositiveFinite);
+  app.add_option("--prior-rotation", align.prior_rotation_sigma_rad, "prediction uncertainty (rotation), rad")
+      ->check(vmpp_examples::kPositiveFinite);
+  app.add_option("--prior-translation", align.prior_translation_sigma_m, "prediction uncertainty (translation), m")
+      ->check(vmpp_examples::kPositiveFinite);
   app.add_option("--coarse-voxels", lo.coarse_voxels_m,
                  "voxel sizes of the coarse maps aligned against first, coarsest first (empty: single resolution)");
   app.add_flag("--single-resolution", single_resolution, "align against the fine map only (no coarse levels)");
-  app.add_option("--coarse-stride", lo.coarse_stride, "coarse levels use every n-th point")->check(CLI::PositiveNumber);
-  app.add_option("--coarse-iterations", lo.coarse_iterations, "iteration limit at each coarse level")->check(CLI::PositiveNumber);
+  app.add_option("--coarse-stride", lo.coarse_stride, "coarse levels use every n-th point")->check(vmpp_examples::kPositiveFinite);
+  app.add_option("--coarse-iterations", lo.coarse_iterations, "iteration limit at each coarse level")->check(vmpp_examples::kPositiveFinite);
   app.add_option("--points-to-first-fit", map_settings.points_to_first_fit,
                  "points a voxel collects before its first plane fit (VoxelMapSettings::points_to_first_fit)")
       ->check(CLI::Range(3u, 1000u))
       ->capture_default_str();
   app.add_option("--planarity-ratio", map_settings.fit.planarity_min_mid_to_min_ratio,
                  "a voxel's points are planar only when lambda_mid >= this times lambda_min (0: off)")
-      ->check(CLI::NonNegativeNumber);
+      ->check(vmpp_examples::kNonNegativeFinite);
   app.add_option("--max-slope-variance", map_settings.fit.max_slope_variance,
                  "a plane fit whose slope variance exceeds this is rejected")
-      ->check(CLI::PositiveNumber);
+      ->check(vmpp_examples::kPositiveFinite);
   vmpp_examples::addExcessScatterOptions(app, map_settings.fit);
   app.add_flag("--no-merging", no_merging, "keep every voxel's plane (no fathers)");
   app.add_option("--assign-by-projection", map_settings.assign_by_projection,
@@ -158,24 +162,24 @@ int main(int argc, char** argv) {
   app.add_option("--scan-period", scan_period_s,
                  "time between scans for the motion plausibility test, s (default: the median step of DIR/times.txt, "
                  "the simulator's sweep, or 0.1)")
-      ->check(CLI::PositiveNumber);
+      ->check(vmpp_examples::kPositiveFinite);
   app.add_option("--max-acceleration", lo.max_acceleration_mps2,
                  "a pose further off constant velocity than this acceleration reaches in one scan period is unsure, "
                  "m/s^2 (0: no test)")
-      ->check(CLI::NonNegativeNumber)
+      ->check(vmpp_examples::kNonNegativeFinite)
       ->capture_default_str();
   app.add_option("--max-angular-acceleration", lo.max_angular_acceleration_radps2,
                  "the same for the rotation, rad/s^2 (0: no test)")
-      ->check(CLI::NonNegativeNumber)
+      ->check(vmpp_examples::kNonNegativeFinite)
       ->capture_default_str();
   app.add_option("--prior-acceleration", lo.prior_acceleration_mps2,
                  "motion prior: each alignment is tied to the constant-velocity prediction with 1 sigma = what this "
                  "acceleration reaches in one scan period, m/s^2 (0 for both: no prior)")
-      ->check(CLI::NonNegativeNumber)
+      ->check(vmpp_examples::kNonNegativeFinite)
       ->capture_default_str();
   app.add_option("--prior-angular-acceleration", lo.prior_angular_acceleration_radps2,
                  "the same for the rotation, rad/s^2")
-      ->check(CLI::NonNegativeNumber)
+      ->check(vmpp_examples::kNonNegativeFinite)
       ->capture_default_str();
   std::string trace_admission = "auto";
   app.add_option("--trace-admission", trace_admission,
@@ -187,11 +191,11 @@ int main(int argc, char** argv) {
   app.add_option("--sweep-angular-acceleration", lo.sweep_angular_acceleration_radps2,
                  "continuous de-skew: angular acceleration within a sweep (1 sigma, rad/s^2) that the sweep's "
                  "constant-rate motion does not follow; its effect is added to the pose covariance (0: off)")
-      ->check(CLI::NonNegativeNumber)
+      ->check(vmpp_examples::kNonNegativeFinite)
       ->capture_default_str();
   app.add_option("--sweep-acceleration", lo.sweep_acceleration_mps2,
                  "the same for the linear acceleration, m/s^2 (0: off)")
-      ->check(CLI::NonNegativeNumber)
+      ->check(vmpp_examples::kNonNegativeFinite)
       ->capture_default_str();
   app.add_flag("--map-at-reference", map_at_reference,
                "localisation against a map of the reference: each scan is aligned as usual from the constant-velocity "
@@ -201,6 +205,11 @@ int main(int argc, char** argv) {
   CLI11_PARSE(app, argc, argv);
   if (kitti_dir.empty() && scene.empty()) {
     std::fprintf(stderr, "vmpp_lo: give --kitti DIR or --scene NAME (see --help)\n");
+    return 2;
+  }
+  if (!(min_range_m < max_range_m)) {
+    std::fprintf(stderr, "vmpp_lo: --min-range (%g m) must be below --max-range (%g m): no return would be kept\n",
+                 min_range_m, max_range_m);
     return 2;
   }
 

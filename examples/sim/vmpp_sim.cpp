@@ -12,6 +12,8 @@
 
 #include <CLI/CLI.hpp>
 
+#include "common/number_checks.hpp"
+
 #include "odometry/app_support.hpp"
 #include "sim/sequence_io.hpp"
 #include "sim/sweep_observability.hpp"
@@ -71,19 +73,19 @@ int main(int argc, char** argv) {
   app.add_option("--observability-leaf", obs_settings.leaf_m,
                  "with --observability: one return per occupied cell of this edge, as a voxel-grid down-sampler "
                  "keeps (0: every return), m")
-      ->check(CLI::NonNegativeNumber);
+      ->check(vmpp_examples::kNonNegativeFinite);
   app.add_option("--seed", s.seed, "random seed");
-  app.add_option("--duration", s.duration_s, "only the first seconds (0: the whole path)")->check(CLI::NonNegativeNumber);
+  app.add_option("--duration", s.duration_s, "only the first seconds (0: the whole path)")->check(vmpp_examples::kNonNegativeFinite);
   app.add_option("--laps", s.laps, "times round the scene's loop (0: the scene's own: dynamic 2, others 1)")
-      ->check(CLI::NonNegativeNumber);
+      ->check(vmpp_examples::kNonNegativeFinite);
   app.add_option("--corner-transition", s.corner_transition_s, vmpp_sim::kCornerTransitionHelp)
-      ->check(CLI::NonNegativeNumber);
+      ->check(vmpp_examples::kNonNegativeFinite);
   std::string observability_plot;
   app.add_option("--observability-plot", observability_plot,
                  "with --observability: plot the bounds per sweep, the unobserved sweeps shaded "
                  "(examples/sim/plot_observability.py, /usr/bin/python3 with python3-matplotlib; the script also "
                  "sets an odometry's error against them)");
-  app.add_option("--range-noise", s.range_stddev_m, "range noise sigma, m")->check(CLI::NonNegativeNumber);
+  app.add_option("--range-noise", s.range_stddev_m, "range noise sigma, m")->check(vmpp_examples::kNonNegativeFinite);
   CLI11_PARSE(app, argc, argv);
   if (!observability_plot.empty() && observability.empty()) {
     std::fprintf(stderr, "vmpp_sim: --observability-plot needs --observability FILE.csv\n");
