@@ -59,6 +59,16 @@ void check(const vmpp::VoxelMapd& map, const char* after) {
   if (!bad.empty()) fail(std::string("invariant broken after ") + after + ": " + bad);
 }
 
+/// Loads a map file: a clear rejection (std::runtime_error) is the expected outcome for most
+/// inputs; a map that loads must hold every invariant.
+void loadOrReject(const std::string& bytes, const char* what) {
+  std::istringstream is(bytes, std::ios::binary);
+  try {
+    check(vmpp::VoxelMapd::load(is), what);
+  } catch (const std::runtime_error&) {
+  }
+}
+
 }  // namespace
 
 extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size) {
@@ -151,12 +161,7 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
           }
           const std::uint64_t sum = vmpp::detail::fnv1a64(bytes.data() + 8, body);
           std::memcpy(&bytes[bytes.size() - 8], &sum, 8);
-          std::istringstream is(bytes, std::ios::binary);
-          try {
-            const auto loaded = vmpp::VoxelMapd::load(is);
-            check(loaded, "load of a changed file");
-          } catch (const std::runtime_error&) {
-          }
+          loadOrReject(bytes, "load of a changed file");
           break;
         }
         // load arbitrary bytes behind a valid header and checksum
@@ -168,13 +173,7 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
         const std::uint64_t sum = vmpp::detail::fnv1a64(bytes.data() + 8, bytes.size() - 8);
         bytes.append(reinterpret_cast<const char*>(&sum), 8);
         in.n = 0;
-        std::istringstream is(bytes, std::ios::binary);
-        try {
-          const auto loaded = vmpp::VoxelMapd::load(is);
-          check(loaded, "load");
-        } catch (const std::runtime_error&) {
-          // a clear rejection is the expected outcome for most inputs
-        }
+        loadOrReject(bytes, "load");
         break;
       }
     }
