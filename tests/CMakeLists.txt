@@ -264,7 +264,8 @@ foreach(_case "imu|bad_imu|imu.csv: line 3 does not hold 7 numbers"
               "missing|no_such|no_such: no such folder"
               "imu_backwards|imu_backwards|imu.csv: line 3: time -1.000000 s is before the previous sample's"
               "calibration|bad_calibration|calibration.txt: T_body_lidar's first three columns are not a rotation"
-              "ground_truth|bad_ground_truth|ground_truth.tum: line 2 does not hold 8 numbers")
+              "ground_truth|bad_ground_truth|ground_truth.tum: line 2 does not hold 8 numbers"
+              "times_order|times_order|times.txt: line 2: a scan must end after it starts and start after the scan before")
   string(REPLACE "|" ";" _parts "${_case}")
   list(GET _parts 0 _name)
   list(GET _parts 1 _dir)

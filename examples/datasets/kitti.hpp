@@ -98,7 +98,12 @@ inline KittiSequence openKittiSequence(const std::string& dir, const std::string
   if (fs::exists(times)) {
     std::ifstream in(times);
     double t;
-    while (in >> t) seq.times.push_back(t);
+    while (in >> t) {
+      if (!seq.times.empty() && !(t > seq.times.back()))
+        throw std::runtime_error(times.string() + ": time " + std::to_string(seq.times.size() + 1) + " (" + std::to_string(t) +
+                                 " s) is not later than the one before");
+      seq.times.push_back(t);
+    }
     if (!in.eof()) throw std::runtime_error(times.string() + ": not a list of numbers");
     if (seq.times.size() != seq.scan_files.size())
       throw std::runtime_error(times.string() + ": " + std::to_string(seq.times.size()) + " times for " +

@@ -126,6 +126,9 @@ inline Sequence readSequence(const std::string& dir) {
     auto f = open("times.txt");
     double a, b;
     while (f >> a >> b) {
+      if (!(b >= a) || (!q.t_start.empty() && !(a > q.t_start.back())))
+        throw std::runtime_error((fs::path(dir) / "times.txt").string() + ": line " + std::to_string(q.t_start.size() + 1) +
+                                 ": a scan must end after it starts and start after the scan before");
       q.t_start.push_back(a);
       q.t_end.push_back(b);
     }

@@ -1,5 +1,5 @@
 # ctest helper: from the sequence vmpp_sim wrote in SRC, make copies that are wrong in one way each.
-foreach(_d bad_imu truncated times imu_backwards bad_calibration bad_ground_truth)
+foreach(_d bad_imu truncated times imu_backwards bad_calibration bad_ground_truth times_order)
   file(REMOVE_RECURSE "${DST}/${_d}")
   file(COPY "${SRC}/" DESTINATION "${DST}/${_d}")
 endforeach()
@@ -16,3 +16,5 @@ file(WRITE "${DST}/bad_calibration/calibration.txt" "1 0 0 0\n0 2 0 0\n0 0 1 0\n
 file(READ "${SRC}/ground_truth.tum" _gt)
 string(REGEX REPLACE "^([^\n]*)\n" "\\1\nnonsense\n" _gt_bad "${_gt}")
 file(WRITE "${DST}/bad_ground_truth/ground_truth.tum" "${_gt_bad}")
+string(REGEX REPLACE "^[^\n]*\n" "5 5.1\n" _times_order "${_times}")
+file(WRITE "${DST}/times_order/times.txt" "${_times_order}")

@@ -110,6 +110,10 @@ TEST_CASE("KITTI sequence reading and its bad input", "[kitti][bad_input]") {
   CHECK_THROWS_WITH(vmpp_examples::openKittiSequence(dir), Catch::Contains("not a rotation"));
   std::ofstream(dir + "/times.txt") << "0.0\n";
   CHECK_THROWS_WITH(vmpp_examples::openKittiSequence(dir), Catch::Contains("1 times for 2 scans"));
+  // Scan times that do not increase (vmpp_lo takes scan periods and the standstill window from them).
+  std::ofstream(dir + "/times.txt") << "0.5\n0.5\n";
+  CHECK_THROWS_WITH(vmpp_examples::openKittiSequence(dir),
+                    Catch::Contains("times.txt") && Catch::Contains("time 2 (0.500000 s) is not later than the one before"));
 }
 
 TEST_CASE("KITTI poses: a reflection is refused, and a stream reads as the file does", "[kitti][bad_input]") {
