@@ -68,7 +68,7 @@ set_tests_properties(vmpp_lo_bad_input_setup PROPERTIES FIXTURES_SETUP bad_kitti
 foreach(_case "missing|${_bad}/no_such_folder|no_such_folder: no such folder"
               "truncated|${_bad}/truncated|000001.bin: truncated scan"
               "mismatch|${_bad}/mismatch|poses.txt: 1 poses for 2 scans"
-              "stuck_times|${_bad}/stuck_times|times.txt: the times do not increase")
+              "stuck_times|${_bad}/stuck_times|times.txt: time 2 \\(0.500000 s\\) is not later than the one before")
   string(REPLACE "|" ";" _parts "${_case}")
   list(GET _parts 0 _name)
   list(GET _parts 1 _dir)

@@ -256,11 +256,7 @@ int main(int argc, char** argv) {
     } else if (seq.times.size() >= 2) {
       std::vector<double> steps;
       for (std::size_t i = 1; i < seq.times.size(); ++i) steps.push_back(seq.times[i] - seq.times[i - 1]);
-      const double median_step = percentile(steps, 0.5);
-      if (!(median_step > 0))
-        throw std::invalid_argument(kitti_dir + "/times.txt: the times do not increase (median step " +
-                                    std::to_string(median_step) + " s)");
-      lo.scan_period_s = median_step;
+      lo.scan_period_s = percentile(steps, 0.5);  // > 0: openKittiSequence refuses times that do not increase
     }
     vmpp_examples::LidarOdometry odom(lo);
     std::vector<Eigen::Isometry3d> est, ref = seq.poses;
