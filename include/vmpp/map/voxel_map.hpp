@@ -760,7 +760,6 @@ class VoxelMap {
   }
 
   void clear() {
-    bound_reserved_ = false;  // the table gives back its slots; the next insert reserves them again
     table_.clear();
     voxels_.clear();
     payloads_.clear();
@@ -779,9 +778,11 @@ class VoxelMap {
     coplanarity_chi2_ = static_cast<Scalar>(chiSquareQuantile(settings_.coplanarity_confidence, 3));
   }
 
-  /// With max_voxels set, reserves every table for the bound once, so that none grows after.
+  /// With max_voxels set, reserves every table for the bound, so that none grows after. Each
+  /// reserve does nothing once its table holds the bound (a capacity comparison; the hash table's
+  /// also finds its power of two), so every insert calls this.
   void reserveBound() {
-    if (settings_.max_voxels == 0 || bound_reserved_) return;
+    if (settings_.max_voxels == 0) return;
     const std::size_t n = settings_.max_voxels;
     voxels_.reserve(n);
     payloads_.reserve(n);
@@ -789,7 +790,6 @@ class VoxelMap {
     table_.reserve(n);
     newly_converged_.reserve(n);
     stale_.reserve(n);
-    bound_reserved_ = true;
   }
 
   struct Payload {
@@ -1359,7 +1359,6 @@ class VoxelMap {
   std::vector<std::uint32_t> newly_converged_;
   std::vector<std::uint32_t> stale_;  ///< voxels whose fit addedPoint deferred in this insert
   std::uint32_t stamp_ = 0;  // insert calls so far
-  bool bound_reserved_ = false;  // reserveBound() has run (since construction or clear())
 };
 
 template <typename Scalar>
