@@ -6,6 +6,7 @@
 #include <algorithm>
 #include <filesystem>
 #include <fstream>
+#include <optional>
 #include <sstream>
 #include <stdexcept>
 #include <string>
@@ -43,6 +44,30 @@ inline std::vector<Eigen::Vector3f> readKittiBin(const std::string& path) {
   return pts;
 }
 
+/// The rigid transform of a printed [R | t] (the first three rows of M), R re-orthonormalised (printed
+/// digits); empty, with `why` set ("is not finite", "is not a rotation", "is a reflection, not a
+/// rotation (determinant -1)"), when it is not one.
+inline std::optional<Eigen::Isometry3d> rigidFromPrinted(const Eigen::Matrix4d& M, std::string& why) {
+  if (!M.allFinite()) {
+    why = "is not finite";
+    return std::nullopt;
+  }
+  const Eigen::Matrix3d R = M.topLeftCorner<3, 3>();
+  if ((R.transpose() * R - Eigen::Matrix3d::Identity()).norm() > 1e-3) {
+    why = "is not a rotation";
+    return std::nullopt;
+  }
+  if (R.determinant() < 0) {
+    why = "is a reflection, not a rotation (determinant -1)";
+    return std::nullopt;
+  }
+  Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
+  const Eigen::JacobiSVD<Eigen::Matrix3d> svd(R, Eigen::ComputeFullU | Eigen::ComputeFullV);
+  T.linear() = svd.matrixU() * svd.matrixV().transpose();
+  T.translation() = M.topRightCorner<3, 1>();
+  return T;
+}
+
 /// Reads KITTI poses from a stream: 12 numbers a line, the first three rows of T_world_scan; `path`
 /// (the file) begins every error message.
 inline std::vector<Eigen::Isometry3d> readKittiPoses(std::istream& in, const std::string& path) {
@@ -54,17 +79,10 @@ inline std::vector<Eigen::Isometry3d> readKittiPoses(std::istream& in, const std
     Eigen::Matrix4d M = Eigen::Matrix4d::Identity();
     for (int i = 0; i < 12; ++i)
       if (!(ls >> M(i / 4, i % 4))) throw std::runtime_error(path + ": line " + std::to_string(n) + " has fewer than 12 numbers");
-    if (!M.allFinite()) throw std::runtime_error(path + ": line " + std::to_string(n) + " is not finite");
-    const Eigen::Matrix3d R = M.topLeftCorner<3, 3>();
-    if ((R.transpose() * R - Eigen::Matrix3d::Identity()).norm() > 1e-3)
-      throw std::runtime_error(path + ": line " + std::to_string(n) + " is not a rotation");
-    if (R.determinant() < 0)
-      throw std::runtime_error(path + ": line " + std::to_string(n) + " is a reflection, not a rotation (determinant -1)");
-    Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
-    const Eigen::JacobiSVD<Eigen::Matrix3d> svd(R, Eigen::ComputeFullU | Eigen::ComputeFullV);
-    T.linear() = svd.matrixU() * svd.matrixV().transpose();  // re-orthonormalise printed rotations
-    T.translation() = M.topRightCorner<3, 1>();
-    poses.push_back(T);
+    std::string why;
+    const auto T = rigidFromPrinted(M, why);
+    if (!T) throw std::runtime_error(path + ": line " + std::to_string(n) + " " + why);
+    poses.push_back(*T);
   }
   return poses;
 }

@@ -162,12 +162,10 @@ inline Sequence readSequence(const std::string& dir) {
     const std::string name = (fs::path(dir) / "calibration.txt").string();
     for (int i = 0; i < 12; ++i)
       if (!(f >> M(i / 4, i % 4))) throw std::runtime_error(name + ": fewer than 12 numbers");
-    const Eigen::Matrix3d R = M.topLeftCorner<3, 3>();
-    if (!M.allFinite() || (R.transpose() * R - Eigen::Matrix3d::Identity()).norm() > 1e-3 || R.determinant() < 0)
-      throw std::runtime_error(name + ": T_body_lidar's first three columns are not a rotation");
-    const Eigen::JacobiSVD<Eigen::Matrix3d> svd(R, Eigen::ComputeFullU | Eigen::ComputeFullV);
-    q.T_body_lidar.linear() = svd.matrixU() * svd.matrixV().transpose();  // re-orthonormalise printed digits
-    q.T_body_lidar.translation() = M.topRightCorner<3, 1>();
+    std::string why;
+    const auto T = vmpp_examples::rigidFromPrinted(M, why);
+    if (!T) throw std::runtime_error(name + ": T_body_lidar's first three columns are not a rotation");
+    q.T_body_lidar = *T;
   }
   if (fs::exists(fs::path(dir) / "ground_truth.tum")) {
     auto f = open("ground_truth.tum");
