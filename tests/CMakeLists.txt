@@ -242,6 +242,13 @@ if(EXISTS /usr/bin/python3)
   add_test(NAME sim_campaign_bad_seeds COMMAND ${CMAKE_COMMAND}
            "-DCMD=/usr/bin/python3;${_campaign_py};--app;$<TARGET_FILE:vmpp_lo>;--scene;corridor;--seeds;8-1;--out;${CMAKE_CURRENT_BINARY_DIR}/sim_campaign_bad"
            "-DEXPECT=--seeds: '8-1' is not a seed or a range like 1-8" -P ${CMAKE_CURRENT_SOURCE_DIR}/cmake/expect_failure.cmake)
+  # examples/odometry/window_motion.py: its extrapolations on a circular arc (doctest), and a clear
+  # message for a trajectory without its reference.
+  set(_window_py ${PROJECT_SOURCE_DIR}/examples/odometry/window_motion.py)
+  add_test(NAME window_motion_extrapolation COMMAND /usr/bin/python3 -m doctest ${_window_py})
+  add_test(NAME window_motion_unpaired COMMAND ${CMAKE_COMMAND}
+           "-DCMD=/usr/bin/python3;${_window_py};--window;1:2;${CMAKE_CURRENT_SOURCE_DIR}/CMakeLists.txt"
+           "-DEXPECT=files come in pairs: ESTIMATE.tum REFERENCE.tum" -P ${CMAKE_CURRENT_SOURCE_DIR}/cmake/expect_failure.cmake)
 else()
   message(STATUS "vmpp: /usr/bin/python3 not found; the sim_campaign tests are not added")
 endif()
