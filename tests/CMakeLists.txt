@@ -269,10 +269,14 @@ foreach(_case "imu|bad_imu|imu.csv: line 3 does not hold 7 numbers"
               "truncated|truncated|000003.bin: truncated scan"
               "times|times|times.txt: 79 scan times for 80 scans"
               "missing|no_such|no_such: no such folder"
-              "imu_backwards|imu_backwards|imu.csv: line 3: time -1.000000 s is before the previous sample's"
+              "imu_backwards|imu_backwards|imu.csv: line 3: time -1.000000 s is not after the previous sample's"
+              "imu_repeated|imu_repeated|imu.csv: line 3: time 0.000000 s is not after the previous sample's"
+              "imu_short|imu_short|imu.csv: the samples end at 0.005000 s, before the last scan does \\(8.000000 s\\)"
+              "ground_truth_short|ground_truth_short|ground_truth.tum: the poses span 0.100000 to 0.100000 s, but the scans end from 0.100000 to 8.000000 s"
+              "times_line|times_line|times.txt: line 1 is not two numbers \\(start and end of a scan, s\\)"
               "calibration|bad_calibration|calibration.txt: T_body_lidar's first three columns are not a rotation"
               "ground_truth|bad_ground_truth|ground_truth.tum: line 2 does not hold 8 numbers"
-              "times_order|times_order|times.txt: line 2: a scan must end after it starts and start after the scan before")
+              "times_order|times_order|times.txt: line 2: a scan must not end before it starts, and must start after the scan before")
   string(REPLACE "|" ";" _parts "${_case}")
   list(GET _parts 0 _name)
   list(GET _parts 1 _dir)

@@ -38,13 +38,22 @@ struct Sequence {
 
   std::size_t scanCount() const { return sim ? sim->scanCount() : scan_files.size(); }
   bool hasGroundTruth() const { return sim || !gt_poses.empty(); }
-  /// Ground-truth T_world_body at t (from disk: the pose whose time is nearest).
+  /// Ground-truth T_world_body at t (from disk: interpolated between the poses before and after t,
+  /// linearly in position and by slerp in rotation; the nearest end pose outside them, which
+  /// readSequence does not let happen at a scan's end).
   Eigen::Isometry3d groundTruth(double t) const {
     if (sim) return sim->trajectory().pose(t);
-    std::size_t best = 0;
-    for (std::size_t k = 1; k < gt_times.size(); ++k)
-      if (std::abs(gt_times[k] - t) < std::abs(gt_times[best] - t)) best = k;
-    return gt_poses.at(best);
+    if (gt_times.empty()) throw std::logic_error("Sequence::groundTruth: no ground truth");
+    const auto hi = std::lower_bound(gt_times.begin(), gt_times.end(), t);
+    if (hi == gt_times.begin()) return gt_poses.front();
+    if (hi == gt_times.end()) return gt_poses.back();
+    const std::size_t k = static_cast<std::size_t>(hi - gt_times.begin());
+    const double u = (t - gt_times[k - 1]) / (gt_times[k] - gt_times[k - 1]);
+    const Eigen::Quaterniond q0(gt_poses[k - 1].linear()), q1(gt_poses[k].linear());
+    Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
+    T.linear() = q0.slerp(u, q1).toRotationMatrix();
+    T.translation() = (1.0 - u) * gt_poses[k - 1].translation() + u * gt_poses[k].translation();
+    return T;
   }
   SimulatedScan scan(std::size_t i) const;
 };
@@ -124,11 +133,18 @@ inline Sequence readSequence(const std::string& dir) {
   };
   {
     auto f = open("times.txt");
-    double a, b;
-    while (f >> a >> b) {
+    const std::string name = (fs::path(dir) / "times.txt").string();
+    std::string line;
+    for (std::size_t n = 1; std::getline(f, line); ++n) {
+      if (line.find_first_not_of(" \t\r") == std::string::npos) continue;
+      std::istringstream ls(line);
+      double a, b;
+      std::string rest;
+      if (!(ls >> a >> b) || (ls >> rest))
+        throw std::runtime_error(name + ": line " + std::to_string(n) + " is not two numbers (start and end of a scan, s)");
       if (!(b >= a) || (!q.t_start.empty() && !(a > q.t_start.back())))
-        throw std::runtime_error((fs::path(dir) / "times.txt").string() + ": line " + std::to_string(q.t_start.size() + 1) +
-                                 ": a scan must end after it starts and start after the scan before");
+        throw std::runtime_error(name + ": line " + std::to_string(n) +
+                                 ": a scan must not end before it starts, and must start after the scan before");
       q.t_start.push_back(a);
       q.t_end.push_back(b);
     }
@@ -149,12 +165,16 @@ inline Sequence readSequence(const std::string& dir) {
       if (!(ls >> m.t >> m.gyro_radps.x() >> m.gyro_radps.y() >> m.gyro_radps.z() >> m.acc_mps2.x() >> m.acc_mps2.y() >>
             m.acc_mps2.z()))
         throw std::runtime_error((fs::path(dir) / "imu.csv").string() + ": line " + std::to_string(n) + " does not hold 7 numbers");
-      if (!q.imu.empty() && !(m.t >= q.imu.back().t))
+      if (!q.imu.empty() && !(m.t > q.imu.back().t))
         throw std::runtime_error((fs::path(dir) / "imu.csv").string() + ": line " + std::to_string(n) + ": time " +
-                                 std::to_string(m.t) + " s is before the previous sample's");
+                                 std::to_string(m.t) + " s is not after the previous sample's");
       q.imu.push_back(m);
     }
     if (q.imu.empty()) throw std::runtime_error((fs::path(dir) / "imu.csv").string() + ": no IMU samples");
+    // Every scan is propagated to its end on the IMU (lidar_inertial_odometry.hpp).
+    if (q.imu.back().t < q.t_end.back() - 1e-9)
+      throw std::runtime_error((fs::path(dir) / "imu.csv").string() + ": the samples end at " + std::to_string(q.imu.back().t) +
+                               " s, before the last scan does (" + std::to_string(q.t_end.back()) + " s)");
   }
   if (fs::exists(fs::path(dir) / "calibration.txt")) {
     auto f = open("calibration.txt");
@@ -188,6 +208,16 @@ inline Sequence readSequence(const std::string& dir) {
       q.gt_times.push_back(t);
       q.gt_poses.push_back(T);
     }
+    // groundTruth() interpolates between the poses, and is asked at every scan's end.
+    const double t_first = *std::min_element(q.t_end.begin(), q.t_end.end());
+    const double t_last = *std::max_element(q.t_end.begin(), q.t_end.end());
+    if (q.gt_times.empty() || q.gt_times.front() > t_first + 1e-9 || q.gt_times.back() < t_last - 1e-9)
+      throw std::runtime_error(name + ": " +
+                               (q.gt_times.empty() ? std::string("no poses")
+                                                   : "the poses span " + std::to_string(q.gt_times.front()) + " to " +
+                                                         std::to_string(q.gt_times.back()) + " s") +
+                               ", but the scans end from " + std::to_string(t_first) + " to " + std::to_string(t_last) +
+                               " s");
   }
   return q;
 }

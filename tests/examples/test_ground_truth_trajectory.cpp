@@ -1,15 +1,19 @@
 // The simulator's ground-truth path: clothoid corners against circular arcs.
 #include <catch2/catch.hpp>
 
+#include <algorithm>
 #include <cmath>
+#include <filesystem>
 #include <limits>
 #include <string>
 #include <vector>
 
 #include <vmpp/core/so3.hpp>
 
+#include "examples/scratch.hpp"
 #include "sim/ground_truth_trajectory.hpp"
 #include "sim/scenes.hpp"
+#include "sim/sequence_io.hpp"
 #include "sim/simulator.hpp"
 
 namespace {
@@ -170,4 +174,42 @@ TEST_CASE("Simulator: a noise-free IMU integrated through ramped corners follows
   CHECK(ramp_deg < 0.005);
   CHECK(ramp_m < 0.01);
   CHECK(arcs_deg > 10 * ramp_deg);
+}
+
+// A sequence written to disk (vmpp_sim --out) and read back (vmpp_lio --kitti): its ground truth,
+// stored at the scan ends, is interpolated between them, so a time between two scan ends gets the
+// path's pose there and not the nearer stored one (at 1.5 m/s, 7.5 cm off at the midpoint).
+TEST_CASE("a sequence read from disk interpolates its ground truth between the stored poses", "[sim][io]") {
+  vmpp_sim::SimSettings ss;
+  ss.scene = "corridor";
+  ss.duration_s = 6.0;
+  vmpp_sim::Simulator sim(ss);
+  const std::string dir = vmpp_test::scratch("sequence_ground_truth");
+  std::filesystem::remove_all(dir);
+  vmpp_sim::writeSequence(sim, dir);
+  const vmpp_sim::Sequence seq = vmpp_sim::readSequence(dir);
+  REQUIRE(seq.scanCount() == sim.scanCount());
+  REQUIRE(seq.gt_times.size() == seq.t_end.size());
+  const auto& path = sim.trajectory();
+  double largest_m = 0, largest_rad = 0, largest_step_m = 0;
+  for (std::size_t i = 0; i < seq.t_end.size(); ++i) {
+    // At a stored time: the stored pose (printed with 12 digits).
+    const Eigen::Isometry3d at = seq.groundTruth(seq.t_end[i]), truth = path.pose(seq.t_end[i]);
+    CHECK((at.translation() - truth.translation()).norm() < 1e-8);
+    CHECK(Eigen::AngleAxisd(at.linear().transpose() * truth.linear()).angle() < 1e-8);
+    if (i == 0) continue;
+    const double t = 0.5 * (seq.t_end[i - 1] + seq.t_end[i]);
+    const Eigen::Isometry3d mid = seq.groundTruth(t), truth_mid = path.pose(t);
+    largest_m = std::max(largest_m, (mid.translation() - truth_mid.translation()).norm());
+    largest_rad = std::max(largest_rad, Eigen::AngleAxisd(mid.linear().transpose() * truth_mid.linear()).angle());
+    largest_step_m = std::max(largest_step_m, (path.pose(seq.t_end[i]).translation() - truth_mid.translation()).norm());
+  }
+  // Between stored poses only the path's curvature and change of speed are lost: a·Δt²/8 for the
+  // ~1 m/s² of the start's ramp over 0.1 s is about 1 mm.
+  CHECK(largest_m < 2e-3);
+  CHECK(largest_rad < 1e-3);
+  CHECK(largest_step_m > 0.05);  // the nearest stored pose would have been this far off
+  // Outside the stored times: the first and the last pose.
+  CHECK(seq.groundTruth(seq.gt_times.front() - 1.0).isApprox(seq.gt_poses.front()));
+  CHECK(seq.groundTruth(seq.gt_times.back() + 1.0).isApprox(seq.gt_poses.back()));
 }
