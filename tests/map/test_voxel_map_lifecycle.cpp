@@ -68,6 +68,7 @@ vmpp::InsertResult insertCloud(vmpp::VoxelMap<S>& map, const Cloud<S>& c, std::s
                               std::vector<vmpp::Mat3<S>>(c.cov.begin() + long(b), c.cov.begin() + long(e)));
     sum.accepted += r.accepted;
     sum.routed += r.routed;
+    sum.evicted_voxels += r.evicted_voxels;
   }
   return sum;
 }
@@ -243,6 +244,59 @@ TEST_CASE("a loaded bounded map reserves its bound at its first insert, not at l
   CHECK(declared.stats().converged == at_save.converged);
   CHECK(declared.stats().fathers == at_save.fathers);
   CHECK(declared.checkInvariants().empty());
+}
+
+TEST_CASE("load options: the caller's memory bound replaces the file's", "[voxel_map][io][eviction]") {
+  // A program that loads a map it did not write keeps it within its own budget: the bound it gives
+  // is the loaded map's, whatever the file declares (here unbounded), and a file holding more voxels
+  // than that is refused.
+  auto rng = vmpp_test::makeRng(113);
+  vmpp::VoxelMapd map;  // unbounded
+  insertCloud(map, roomScene<double>(rng, {0, 0, 0}, 3000));
+  const std::size_t n = map.stats().voxels;
+  REQUIRE(n > 40);
+  const std::string bytes = saved(map);
+
+  vmpp::VoxelMapLoadOptions opt;
+  opt.max_voxels = n + 20;
+  std::istringstream in(bytes, std::ios::binary);
+  auto bounded = vmpp::VoxelMapd::load(in, opt);
+  CHECK(bounded.settings().max_voxels == n + 20);
+  vmpp::VoxelMapSettings<double> same = map.settings();
+  same.max_voxels = n + 20;
+  CHECK(bounded.memoryBoundBytes() == vmpp::VoxelMapd(same).memoryBoundBytes());
+  CHECK(bounded.stats().voxels == n);
+  CHECK(bounded.checkInvariants().empty());
+  // It answers as the saved map does.
+  for (const auto& p : roomScene<double>(rng, {0, 0, 0}, 50).p) {
+    const auto a = map.lookup(p), b = bounded.lookup(p);
+    REQUIRE(a.has_value() == b.has_value());
+    if (a) {
+      CHECK(a->father_id == b->father_id);
+      CHECK(a->plane->params() == b->plane->params());
+    }
+  }
+  // Inserting a second room keeps it within the caller's bound, where the file's map grows on.
+  const Cloud<double> elsewhere = roomScene<double>(rng, {20, 0, 0}, 3000);
+  const auto res = insertCloud(bounded, elsewhere);
+  insertCloud(map, elsewhere);
+  CHECK(res.evicted_voxels > 0);
+  CHECK(bounded.stats().voxels <= n + 20);
+  CHECK(map.stats().voxels > n + 20);
+  CHECK(bounded.stats().bytes_held <= bounded.memoryBoundBytes());
+  CHECK(bounded.checkInvariants().empty());
+
+  // 0 keeps the file's bound; a bound below the file's voxels is refused; an invalid one is the caller's error.
+  std::istringstream in_zero(bytes, std::ios::binary);
+  CHECK(vmpp::VoxelMapd::load(in_zero, vmpp::VoxelMapLoadOptions{}).settings().max_voxels == 0);
+  opt.max_voxels = n - 1;
+  std::istringstream in_small(bytes, std::ios::binary);
+  CHECK_THROWS_WITH(vmpp::VoxelMapd::load(in_small, opt),
+                    Catch::Contains("the file holds " + std::to_string(n) +
+                                    " voxels, more than VoxelMapLoadOptions::max_voxels (" + std::to_string(n - 1) + ")"));
+  opt.max_voxels = 5;
+  std::istringstream in_invalid(bytes, std::ios::binary);
+  CHECK_THROWS_AS(vmpp::VoxelMapd::load(in_invalid, opt), std::invalid_argument);
 }
 
 TEST_CASE("evicting a father's root voxel keeps the father plane for its remaining kids", "[voxel_map][eviction]") {

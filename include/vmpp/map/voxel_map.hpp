@@ -91,7 +91,8 @@ struct VoxelMapSettings {
   /// proportion to the file), so they never grow, and before creating a voxel beyond the bound it
   /// evicts the least recently hit eviction_fraction of its voxels (VoxelMap::evictLeastRecentlyHit).
   /// The bytes it can hold are then at most VoxelMap::memoryBoundBytes(). A program that loads maps
-  /// it did not write should check the loaded settings().max_voxels before inserting.
+  /// it did not write should set its own bound (VoxelMapLoadOptions::max_voxels), or check the loaded
+  /// settings().max_voxels before inserting.
   std::size_t max_voxels = 0;
   /// Share of max_voxels evicted at once when the bound is reached (amortises the compaction).
   double eviction_fraction = 0.1;
@@ -200,6 +201,15 @@ struct VoxelMapSettings {
       fail("face_margin_sigma", "must be finite and >= 0");
     fit.validate();
   }
+};
+
+/// What VoxelMap::load may set differently from the file.
+struct VoxelMapLoadOptions {
+  /// The loaded map's memory bound (VoxelMapSettings::max_voxels) in place of the file's, for a
+  /// program that must keep a map it did not write within its own budget; 0 keeps the file's bound
+  /// (which may be 0, unbounded). A file holding more voxels than this is refused. Like the setting,
+  /// 0 or 16 to 2³¹ (std::invalid_argument otherwise).
+  std::size_t max_voxels = 0;
 };
 
 /// What one insert did.
@@ -625,7 +635,14 @@ class VoxelMap {
   /// exactly as the saved one did; matching against it without inserting is localisation. Its
   /// memory is in proportion to the file: a bounded map reserves the tables for its max_voxels at
   /// its first insert (VoxelMapSettings::max_voxels).
-  static VoxelMap load(std::istream& in) {
+  static VoxelMap load(std::istream& in) { return load(in, VoxelMapLoadOptions{}); }
+
+  /// load() with the file's memory bound replaced (VoxelMapLoadOptions::max_voxels), so that the
+  /// first insert reserves what the caller allows rather than what the file declares.
+  static VoxelMap load(std::istream& in, const VoxelMapLoadOptions& options) {
+    if (options.max_voxels != 0 && (options.max_voxels < 16 || options.max_voxels > (std::size_t{1} << 31)))
+      throw std::invalid_argument("vmpp::VoxelMap::load: VoxelMapLoadOptions::max_voxels must be 0 (the file's) or 16 to 2^31, not " +
+                                  std::to_string(options.max_voxels));
     const std::string bytes((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
     const std::string what = "vmpp::VoxelMap::load";
     if (bytes.size() < sizeof kMagic || std::memcmp(bytes.data(), kMagic, sizeof kMagic) != 0)
@@ -675,6 +692,8 @@ class VoxelMap {
     st.face_margin_sigma = r.get<Scalar>();
     st.assign_by_projection = r.get<std::uint8_t>() != 0;
     st.face_margin_shares = r.get<std::uint8_t>() != 0;
+    const std::size_t file_max_voxels = st.max_voxels;
+    if (options.max_voxels != 0) st.max_voxels = options.max_voxels;
     // The bound's tables are reserved by the first insert, not here: what load allocates is in
     // proportion to the file, whatever max_voxels the file declares.
     VoxelMap map = [&] {
@@ -688,7 +707,13 @@ class VoxelMap {
     const auto n = r.get<std::uint64_t>();
     const std::size_t min_record = 12 + 4 + 1 + 2 + 4 + 1;
     if (n > r.remaining() / min_record) throw std::runtime_error(what + ": voxel count " + std::to_string(n) + " exceeds the file");
-    if (st.max_voxels > 0 && n > st.max_voxels) throw std::runtime_error(what + ": more voxels than max_voxels");
+    if (file_max_voxels > 0 && n > file_max_voxels)
+      throw std::runtime_error(what + ": the file holds " + std::to_string(n) + " voxels, more than its max_voxels (" +
+                               std::to_string(file_max_voxels) + ")");
+    if (options.max_voxels > 0 && n > options.max_voxels)
+      throw std::runtime_error(what + ": the file holds " + std::to_string(n) +
+                               " voxels, more than VoxelMapLoadOptions::max_voxels (" + std::to_string(options.max_voxels) +
+                               ")");
     std::vector<std::uint32_t> roots(static_cast<std::size_t>(n));
     map.voxels_.reserve(static_cast<std::size_t>(n));
     map.payloads_.reserve(static_cast<std::size_t>(n));
