@@ -68,7 +68,8 @@ set_tests_properties(vmpp_lo_bad_input_setup PROPERTIES FIXTURES_SETUP bad_kitti
 foreach(_case "missing|${_bad}/no_such_folder|no_such_folder: no such folder"
               "truncated|${_bad}/truncated|000001.bin: truncated scan"
               "mismatch|${_bad}/mismatch|poses.txt: 1 poses for 2 scans"
-              "stuck_times|${_bad}/stuck_times|times.txt: time 2 \\(0.500000 s\\) is not later than the one before")
+              "stuck_times|${_bad}/stuck_times|times.txt: time 2 \\(0.500000 s\\) is not later than the one before"
+              "bad_times|${_bad}/bad_times|times.txt: line 2 is not one number \\(a scan's time, s\\)")
   string(REPLACE "|" ";" _parts "${_case}")
   list(GET _parts 0 _name)
   list(GET _parts 1 _dir)

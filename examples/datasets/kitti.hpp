@@ -115,14 +115,20 @@ inline KittiSequence openKittiSequence(const std::string& dir, const std::string
   const fs::path times = fs::path(dir) / "times.txt";
   if (fs::exists(times)) {
     std::ifstream in(times);
-    double t;
-    while (in >> t) {
+    if (!in) throw std::runtime_error(times.string() + ": cannot open file");
+    std::string line;
+    for (std::size_t n = 1; std::getline(in, line); ++n) {
+      if (line.find_first_not_of(" \t\r") == std::string::npos) continue;
+      std::istringstream ls(line);
+      double t;
+      std::string rest;
+      if (!(ls >> t) || (ls >> rest))
+        throw std::runtime_error(times.string() + ": line " + std::to_string(n) + " is not one number (a scan's time, s)");
       if (!seq.times.empty() && !(t > seq.times.back()))
         throw std::runtime_error(times.string() + ": time " + std::to_string(seq.times.size() + 1) + " (" + std::to_string(t) +
                                  " s) is not later than the one before");
       seq.times.push_back(t);
     }
-    if (!in.eof()) throw std::runtime_error(times.string() + ": not a list of numbers");
     if (seq.times.size() != seq.scan_files.size())
       throw std::runtime_error(times.string() + ": " + std::to_string(seq.times.size()) + " times for " +
                                std::to_string(seq.scan_files.size()) + " scans");

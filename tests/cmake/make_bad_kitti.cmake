@@ -13,3 +13,7 @@ file(MAKE_DIRECTORY "${DIR}/stuck_times/velodyne")  # good scans, times that do 
 file(WRITE "${DIR}/stuck_times/velodyne/000000.bin" "${scan}")
 file(WRITE "${DIR}/stuck_times/velodyne/000001.bin" "${scan}")
 file(WRITE "${DIR}/stuck_times/times.txt" "0.5\n0.5\n")
+file(MAKE_DIRECTORY "${DIR}/bad_times/velodyne")  # good scans, a time that is not a number
+file(WRITE "${DIR}/bad_times/velodyne/000000.bin" "${scan}")
+file(WRITE "${DIR}/bad_times/velodyne/000001.bin" "${scan}")
+file(WRITE "${DIR}/bad_times/times.txt" "0.0\n0.1 s\n")

@@ -7,6 +7,7 @@
 // checksum made valid again (so that every field of a well-formed file meets a wrong value). After every operation the map's invariants must hold; any violation or
 // round-trip difference aborts, which libFuzzer reports as a crash. The seed change_reopen re-opens
 // a converged voxel (change detection) between merges.
+#include <algorithm>
 #include <cstdint>
 #include <cstdio>
 #include <cstdlib>
@@ -60,13 +61,31 @@ void check(const vmpp::VoxelMapd& map, const char* after) {
 }
 
 /// Loads a map file: a clear rejection (std::runtime_error) is the expected outcome for most
-/// inputs; a map that loads must hold every invariant.
+/// inputs; a map that loads must hold every invariant. One that loads is loaded again under the
+/// tightest bound the load options allow for it (VoxelMapLoadOptions::max_voxels), and a wall of
+/// points inserted into it must leave it within that bound.
 void loadOrReject(const std::string& bytes, const char* what) {
-  std::istringstream is(bytes, std::ios::binary);
+  std::size_t voxels = 0;
   try {
-    check(vmpp::VoxelMapd::load(is), what);
+    std::istringstream is(bytes, std::ios::binary);
+    const auto map = vmpp::VoxelMapd::load(is);
+    check(map, what);
+    voxels = map.stats().voxels;
   } catch (const std::runtime_error&) {
+    return;
   }
+  if (voxels > (std::size_t{1} << 31)) return;
+  vmpp::VoxelMapLoadOptions options;
+  options.max_voxels = std::max<std::size_t>(16, voxels);
+  std::istringstream is(bytes, std::ios::binary);
+  auto bounded = vmpp::VoxelMapd::load(is, options);  // the same file: it must load again
+  check(bounded, "load under a caller's bound");
+  std::vector<Eigen::Vector3d> wall;
+  for (int i = 0; i < 40; ++i)
+    for (int j = 0; j < 40; ++j) wall.emplace_back(3.0, -2.0 + 0.1 * i, -2.0 + 0.1 * j);
+  bounded.insert(wall, std::vector<Eigen::Matrix3d>(wall.size(), 1e-4 * Eigen::Matrix3d::Identity()));
+  check(bounded, "insert into a map loaded under a caller's bound");
+  if (bounded.stats().voxels > options.max_voxels) fail("a map loaded under a caller's bound grew past it");
 }
 
 }  // namespace
