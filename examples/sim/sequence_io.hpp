@@ -172,9 +172,10 @@ inline Sequence readSequence(const std::string& dir) {
     }
     if (q.imu.empty()) throw std::runtime_error((fs::path(dir) / "imu.csv").string() + ": no IMU samples");
     // Every scan is propagated to its end on the IMU (lidar_inertial_odometry.hpp).
-    if (q.imu.back().t < q.t_end.back() - 1e-9)
+    const double t_last = *std::max_element(q.t_end.begin(), q.t_end.end());
+    if (q.imu.back().t < t_last - 1e-9)
       throw std::runtime_error((fs::path(dir) / "imu.csv").string() + ": the samples end at " + std::to_string(q.imu.back().t) +
-                               " s, before the last scan does (" + std::to_string(q.t_end.back()) + " s)");
+                               " s, before the last scan does (" + std::to_string(t_last) + " s)");
   }
   if (fs::exists(fs::path(dir) / "calibration.txt")) {
     auto f = open("calibration.txt");

@@ -297,6 +297,22 @@ TEST_CASE("load options: the caller's memory bound replaces the file's", "[voxel
   opt.max_voxels = 5;
   std::istringstream in_invalid(bytes, std::ios::binary);
   CHECK_THROWS_AS(vmpp::VoxelMapd::load(in_invalid, opt), std::invalid_argument);
+
+  // The caller's bound does not hide a file whose own bound is invalid (5, below the 16 allowed).
+  vmpp::VoxelMapSettings<double> st;
+  st.max_voxels = 0x12345;  // a value easy to find in the file
+  vmpp::VoxelMapd small(st);
+  insertCloud(small, roomScene<double>(rng, {0, 0, 0}, 500));
+  std::string patched = saved(small);
+  const std::uint64_t ours = st.max_voxels, invalid = 5;
+  const std::size_t at = patched.find(std::string(reinterpret_cast<const char*>(&ours), 8));
+  REQUIRE(at != std::string::npos);
+  std::memcpy(&patched[at], &invalid, 8);
+  const std::uint64_t sum = vmpp::detail::fnv1a64(patched.data() + 8, patched.size() - 16);
+  std::memcpy(&patched[patched.size() - 8], &sum, 8);
+  opt.max_voxels = 100000;
+  std::istringstream in_patched(patched, std::ios::binary);
+  CHECK_THROWS_WITH(vmpp::VoxelMapd::load(in_patched, opt), Catch::Contains("invalid settings in the file"));
 }
 
 TEST_CASE("evicting a father's root voxel keeps the father plane for its remaining kids", "[voxel_map][eviction]") {

@@ -693,7 +693,14 @@ class VoxelMap {
     st.assign_by_projection = r.get<std::uint8_t>() != 0;
     st.face_margin_shares = r.get<std::uint8_t>() != 0;
     const std::size_t file_max_voxels = st.max_voxels;
-    if (options.max_voxels != 0) st.max_voxels = options.max_voxels;
+    if (options.max_voxels != 0) {
+      try {
+        st.validate();  // the file's settings as they are, before the caller's bound replaces one of them
+      } catch (const std::invalid_argument& e) {
+        throw std::runtime_error(what + ": invalid settings in the file: " + e.what());
+      }
+      st.max_voxels = options.max_voxels;
+    }
     // The bound's tables are reserved by the first insert, not here: what load allocates is in
     // proportion to the file, whatever max_voxels the file declares.
     VoxelMap map = [&] {
