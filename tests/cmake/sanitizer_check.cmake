@@ -2,9 +2,10 @@
 # AddressSanitizer + UndefinedBehaviorSanitizer in BIN (from the sources in SRC; with CLANG when
 # given: it compiles these Eigen-heavy tests about twice as fast as g++), then run it; any
 # sanitizer report fails the test. The 1e7-point soak and the [heavy] statistics (80 map builds of
-# tilted floors, 1000-trial Monte Carlo fits per axis, the fusion modes over five 40k-point floors)
-# are left to the normal build: they repeat code paths the other tests cover, and take minutes
-# under ASan (the last two 12 and 15 s of a 75 s run). The randomised eviction sequences run here.
+# tilted floors, 1000-trial Monte Carlo fits per axis, the fusion modes over five 40k-point floors,
+# 300-map Monte Carlo runs of the face margin and of keying by projection) are left to the normal
+# build: they repeat code paths the other tests cover, and take minutes under ASan (the last two
+# 181 s of a 220 s run). The randomised eviction sequences run here.
 set(_tests vmpp_test_unit)
 set(_compiler)
 if(CLANG)

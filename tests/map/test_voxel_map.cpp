@@ -504,6 +504,55 @@ TEST_CASE("the face margin never creates a voxel and skips faces across the surf
   CHECK(map.checkInvariants().empty());
 }
 
+TEMPLATE_TEST_CASE("the face margin's shares and keying by projection keep every invariant", "[voxel_map][face_margin]"
+                   "[assign_by_projection]", float, double) {
+  // One map of each surface the two Monte Carlo cases above build 300 times ([heavy]): a patch
+  // tilted 17° across voxel faces, keyed by projection, and a level patch 1σ above a face, both
+  // with face_margin_shares. The points go in in batches, so that later batches meet planes and
+  // routes. Each must route or share points, keep the invariants, and end with planes that explain
+  // the surface.
+  using V3 = Eigen::Matrix<TestType, 3, 1>;
+  using M3 = Eigen::Matrix<TestType, 3, 3>;
+  auto rng = vmpp_test::makeRng(1777);
+  const double tilt = 17.0 * 3.14159265358979 / 180.0;
+  const Eigen::Vector3d e1(std::cos(tilt), 0, -std::sin(tilt)), e2(0, 1, 0);
+  struct Patch {
+    Eigen::Vector3d centre, u, v;
+  };
+  for (const Patch& patch : {Patch{Eigen::Vector3d(2.0, 0.0, -1.2), e1, e2},
+                             Patch{Eigen::Vector3d(2.0, 0.0, 0.02), Eigen::Vector3d::UnitX(), e2}}) {
+    vmpp::VoxelMapSettings<TestType> s;
+    s.assign_by_projection = true;
+    s.face_margin_shares = true;
+    vmpp::VoxelMap<TestType> map(s);
+    vmpp::InsertResult sum;
+    for (int batch = 0; batch < 4; ++batch) {
+      std::vector<V3> pts;
+      for (int i = 0; i < 1000; ++i)
+        pts.push_back((patch.centre + vmpp_test::uniform(rng, -1, 1) * patch.u + vmpp_test::uniform(rng, -1, 1) * patch.v +
+                       0.02 * vmpp_test::gaussVec(rng))
+                          .template cast<TestType>());
+      const auto res = map.insert(pts, std::vector<M3>(pts.size(), M3::Identity() * TestType(4e-4)));
+      sum.routed += res.routed;
+      sum.margin_shared += res.margin_shared;
+      REQUIRE(map.checkInvariants().empty());
+    }
+    CHECK(sum.routed + sum.margin_shared > 0);
+    const Eigen::Vector3d n = patch.u.cross(patch.v).normalized();
+    int matched = 0;
+    for (int q = 0; q < 50; ++q) {
+      const Eigen::Vector3d p = patch.centre + vmpp_test::uniform(rng, -0.9, 0.9) * patch.u + vmpp_test::uniform(rng, -0.9, 0.9) * patch.v;
+      const auto m = map.lookup(V3(p.cast<TestType>()));
+      if (!m || !m->plane) continue;
+      ++matched;
+      // The plane through the true surface: within 1 cm of it and 5° of its normal.
+      CHECK(std::abs(double(m->plane->signedDistance(p.cast<TestType>()))) < 0.01);
+      CHECK(std::abs(m->plane->normal().template cast<double>().dot(n)) > std::cos(5.0 * 3.14159265358979 / 180.0));
+    }
+    CHECK(matched >= 45);
+  }
+}
+
 TEST_CASE("voxel map settings are validated and bad points are counted, not stored", "[voxel_map][bad_input]") {
   vmpp::VoxelMapSettings<double> s;
   s.voxel_size_m = 0;
@@ -785,8 +834,11 @@ double tiltedPatchNees(double tilt_rad, bool by_projection, Scalar margin_sigma,
 }
 }  // namespace
 
+// [heavy]: 300 maps per row; under the sanitizers (which leave [heavy] to the normal build) the two
+// Monte Carlo cases below took 181 of the unit tests' 220 s. "the face margin's shares and keying by
+// projection keep every invariant" runs the same code paths there.
 TEMPLATE_TEST_CASE("assign_by_projection: fathers of surfaces that cross voxel faces keep their variances",
-                   "[voxel_map][assign_by_projection][montecarlo]", float, double) {
+                   "[voxel_map][assign_by_projection][montecarlo][heavy]", float, double) {
   // Keyed by their noisy coordinates, the points near a face that a surface crosses at an angle are
   // split by their noise along the face normal, which is mostly noise along the surface normal:
   // each kid is biased, and the father fused from them keeps the bias at a fraction of the
@@ -857,8 +909,8 @@ std::pair<double, double> levelPatchNees(double z0, bool shares, int trials, std
 }
 }  // namespace
 
-TEMPLATE_TEST_CASE("face margin: a merged surface near a voxel face keeps its variance", "[voxel_map][face_margin][montecarlo]",
-                   float, double) {
+TEMPLATE_TEST_CASE("face margin: a merged surface near a voxel face keeps its variance",
+                   "[voxel_map][face_margin][montecarlo][heavy]", float, double) {
   // A level surface 0–3σ above a face. The default's whole copies are counted by both kids of a
   // father, and which points are copied depends on their noise: measured (GCC 12, float and
   // double) NEES 2.05 / 2.14 / 18.2 / 4.19, mean offset −0.10 / 0.58 / 3.19 / 0.88 mm, not
