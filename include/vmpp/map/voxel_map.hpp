@@ -640,9 +640,13 @@ class VoxelMap {
   /// load() with the file's memory bound replaced (VoxelMapLoadOptions::max_voxels), so that the
   /// first insert reserves what the caller allows rather than what the file declares.
   static VoxelMap load(std::istream& in, const VoxelMapLoadOptions& options) {
-    if (options.max_voxels != 0 && (options.max_voxels < 16 || options.max_voxels > (std::size_t{1} << 31)))
-      throw std::invalid_argument("vmpp::VoxelMap::load: VoxelMapLoadOptions::max_voxels must be 0 (the file's) or 16 to 2^31, not " +
-                                  std::to_string(options.max_voxels));
+    try {
+      Settings bound;  // the caller's bound, checked by the settings' own rule
+      bound.max_voxels = options.max_voxels;
+      bound.validate();
+    } catch (const std::invalid_argument& e) {
+      throw std::invalid_argument(std::string("vmpp::VoxelMap::load: VoxelMapLoadOptions::max_voxels: ") + e.what());
+    }
     const std::string bytes((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
     const std::string what = "vmpp::VoxelMap::load";
     if (bytes.size() < sizeof kMagic || std::memcmp(bytes.data(), kMagic, sizeof kMagic) != 0)
@@ -692,24 +696,17 @@ class VoxelMap {
     st.face_margin_sigma = r.get<Scalar>();
     st.assign_by_projection = r.get<std::uint8_t>() != 0;
     st.face_margin_shares = r.get<std::uint8_t>() != 0;
-    const std::size_t file_max_voxels = st.max_voxels;
-    if (options.max_voxels != 0) {
-      try {
-        st.validate();  // the file's settings as they are, before the caller's bound replaces one of them
-      } catch (const std::invalid_argument& e) {
-        throw std::runtime_error(what + ": invalid settings in the file: " + e.what());
-      }
-      st.max_voxels = options.max_voxels;
+    // The file's settings as they are, before the caller's bound replaces one of them.
+    try {
+      st.validate();
+    } catch (const std::invalid_argument& e) {
+      throw std::runtime_error(what + ": invalid settings in the file: " + e.what());
     }
+    const std::size_t file_max_voxels = st.max_voxels;
+    if (options.max_voxels != 0) st.max_voxels = options.max_voxels;
     // The bound's tables are reserved by the first insert, not here: what load allocates is in
     // proportion to the file, whatever max_voxels the file declares.
-    VoxelMap map = [&] {
-      try {
-        return VoxelMap(st, DeferReservation{});
-      } catch (const std::invalid_argument& e) {
-        throw std::runtime_error(what + ": invalid settings in the file: " + e.what());
-      }
-    }();
+    VoxelMap map(st, DeferReservation{});
     map.stamp_ = r.get<std::uint32_t>();
     const auto n = r.get<std::uint64_t>();
     const std::size_t min_record = 12 + 4 + 1 + 2 + 4 + 1;
