@@ -68,13 +68,26 @@ inline std::optional<Eigen::Isometry3d> rigidFromPrinted(const Eigen::Matrix4d& 
   return T;
 }
 
+/// Whether a text line holds nothing but blanks (spaces, tabs, a carriage return).
+inline bool blankLine(const std::string& line) { return line.find_first_not_of(" \t\r") == std::string::npos; }
+
+/// Reads exactly `count` numbers of a text line into `out`; false when it holds fewer, more, or
+/// anything that is not a number.
+inline bool exactNumbers(const std::string& line, double* out, std::size_t count) {
+  std::istringstream ls(line);
+  for (std::size_t i = 0; i < count; ++i)
+    if (!(ls >> out[i])) return false;
+  std::string rest;
+  return !(ls >> rest);
+}
+
 /// Reads KITTI poses from a stream: 12 numbers a line, the first three rows of T_world_scan; `path`
 /// (the file) begins every error message.
 inline std::vector<Eigen::Isometry3d> readKittiPoses(std::istream& in, const std::string& path) {
   std::vector<Eigen::Isometry3d> poses;
   std::string line;
   for (std::size_t n = 1; std::getline(in, line); ++n) {
-    if (line.find_first_not_of(" \t\r") == std::string::npos) continue;
+    if (blankLine(line)) continue;
     std::istringstream ls(line);
     Eigen::Matrix4d M = Eigen::Matrix4d::Identity();
     for (int i = 0; i < 12; ++i)
@@ -118,11 +131,9 @@ inline KittiSequence openKittiSequence(const std::string& dir, const std::string
     if (!in) throw std::runtime_error(times.string() + ": cannot open file");
     std::string line;
     for (std::size_t n = 1; std::getline(in, line); ++n) {
-      if (line.find_first_not_of(" \t\r") == std::string::npos) continue;
-      std::istringstream ls(line);
+      if (blankLine(line)) continue;
       double t;
-      std::string rest;
-      if (!(ls >> t) || (ls >> rest))
+      if (!exactNumbers(line, &t, 1))
         throw std::runtime_error(times.string() + ": line " + std::to_string(n) + " is not one number (a scan's time, s)");
       if (!seq.times.empty() && !(t > seq.times.back()))
         throw std::runtime_error(times.string() + ": time " + std::to_string(seq.times.size() + 1) + " (" + std::to_string(t) +

@@ -136,12 +136,11 @@ inline Sequence readSequence(const std::string& dir) {
     const std::string name = (fs::path(dir) / "times.txt").string();
     std::string line;
     for (std::size_t n = 1; std::getline(f, line); ++n) {
-      if (line.find_first_not_of(" \t\r") == std::string::npos) continue;
-      std::istringstream ls(line);
-      double a, b;
-      std::string rest;
-      if (!(ls >> a >> b) || (ls >> rest))
+      if (vmpp_examples::blankLine(line)) continue;
+      double ab[2];
+      if (!vmpp_examples::exactNumbers(line, ab, 2))
         throw std::runtime_error(name + ": line " + std::to_string(n) + " is not two numbers (start and end of a scan, s)");
+      const double a = ab[0], b = ab[1];
       if (!(b >= a) || (!q.t_start.empty() && !(a > q.t_start.back())))
         throw std::runtime_error(name + ": line " + std::to_string(n) +
                                  ": a scan must not end before it starts, and must start after the scan before");
@@ -149,9 +148,12 @@ inline Sequence readSequence(const std::string& dir) {
       q.t_end.push_back(b);
     }
     if (q.t_start.size() != q.scan_files.size())
-      throw std::runtime_error((fs::path(dir) / "times.txt").string() + ": " + std::to_string(q.t_start.size()) +
+      throw std::runtime_error(name + ": " + std::to_string(q.t_start.size()) +
                                " scan times for " + std::to_string(q.scan_files.size()) + " scans");
   }
+  // The earliest and latest scan ends: the IMU and the ground truth must reach them.
+  const double t_first = *std::min_element(q.t_end.begin(), q.t_end.end());
+  const double t_last = *std::max_element(q.t_end.begin(), q.t_end.end());
   {
     auto f = open("imu.csv");
     std::string line;
@@ -172,7 +174,6 @@ inline Sequence readSequence(const std::string& dir) {
     }
     if (q.imu.empty()) throw std::runtime_error((fs::path(dir) / "imu.csv").string() + ": no IMU samples");
     // Every scan is propagated to its end on the IMU (lidar_inertial_odometry.hpp).
-    const double t_last = *std::max_element(q.t_end.begin(), q.t_end.end());
     if (q.imu.back().t < t_last - 1e-9)
       throw std::runtime_error((fs::path(dir) / "imu.csv").string() + ": the samples end at " + std::to_string(q.imu.back().t) +
                                " s, before the last scan does (" + std::to_string(t_last) + " s)");
@@ -193,7 +194,7 @@ inline Sequence readSequence(const std::string& dir) {
     const std::string name = (fs::path(dir) / "ground_truth.tum").string();
     std::string line;
     for (std::size_t n = 1; std::getline(f, line); ++n) {
-      if (line.find_first_not_of(" \t\r") == std::string::npos || line[line.find_first_not_of(" \t")] == '#') continue;
+      if (vmpp_examples::blankLine(line) || line[line.find_first_not_of(" \t")] == '#') continue;
       std::istringstream ls(line);
       double t, x, y, z, qx, qy, qz, qw;
       const auto bad = [&](const std::string& why) { throw std::runtime_error(name + ": line " + std::to_string(n) + " " + why); };
@@ -210,8 +211,6 @@ inline Sequence readSequence(const std::string& dir) {
       q.gt_poses.push_back(T);
     }
     // groundTruth() interpolates between the poses, and is asked at every scan's end.
-    const double t_first = *std::min_element(q.t_end.begin(), q.t_end.end());
-    const double t_last = *std::max_element(q.t_end.begin(), q.t_end.end());
     if (q.gt_times.empty() || q.gt_times.front() > t_first + 1e-9 || q.gt_times.back() < t_last - 1e-9)
       throw std::runtime_error(name + ": " +
                                (q.gt_times.empty() ? std::string("no poses")
